@@ -1,0 +1,1 @@
+"""eTaSL in Python."""

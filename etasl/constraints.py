@@ -1,0 +1,242 @@
+"""Constraint{}: checking its fields and expanding it into scalar rows, as the original does.
+
+* Double: one row; numeric bounds go on one row, an expression bound gets a row of its own
+  (``<name>_lower`` on model - target_lower >= 0, ``<name>_upper`` on model - target_upper <= 0).
+* Vector: rows ``_x, _y, _z`` on model - target.
+* Rotation: rows ``_rotx, _roty, _rotz`` on getRotVec(model * inv(target)).
+* Frame: rows ``_x, _y, _z`` on origin(model * inv(target)) and ``_rotx, _roty, _rotz`` on its rotation vector.
+Non-scalar constraints take only ``target`` (equality) and one controller for both sides.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from .controllers import Controller, controller_kind
+from .errors import SpecError
+from .expr import Double, Expr, Frame, Rotation, Vector, coord_x, coord_y, coord_z, getRotVec, inv, origin, rotation
+from .expr.types import type_name
+
+NO_BOUND = 1e20  # the original's flag: |bound| >= 1e20 means that side is inactive
+
+
+@dataclass(frozen=True)
+class ScalarConstraint:
+    """One row: ``lower <= d(model)/dt ... <= upper`` built from the controllers (see controllers.py).
+
+    ``target_lower``/``target_upper`` are numbers (±inf: no bound on that side); an expression
+    target has been moved into ``model``/``meas`` with the bound 0.
+    """
+
+    name: str
+    group: str
+    model: Double
+    meas: Double
+    target_lower: float
+    target_upper: float
+    controller_lower: Controller
+    controller_upper: Controller
+    priority: int
+    weight: Double
+    source: str  # the Constraint{} this row comes from
+
+    @property
+    def full_name(self) -> str:
+        return f"{self.group}.{self.name}"
+
+    @property
+    def is_equality(self) -> bool:
+        return self.target_lower == self.target_upper
+
+
+CONSTRAINT_FIELDS = (
+    "context", "name", "expr", "model", "meas", "target", "target_lower", "target_upper",
+    "weight", "priority", "controller", "controller_lower", "controller_upper",
+)
+
+
+@dataclass
+class ConstraintRequest:
+    """The fields of one Constraint{} call, checked and normalized."""
+
+    name: str
+    group: str
+    model: Expr
+    meas: Expr
+    target: Any
+    target_lower: Any
+    target_upper: Any
+    weight: Double
+    priority: int
+    controller_lower: Controller
+    controller_upper: Controller
+
+    @property
+    def where(self) -> str:
+        return f"Constraint '{self.name}'"
+
+
+def check_request(fields: Mapping[str, Any], name: str, group: str, defaults: Mapping[str, Any]) -> ConstraintRequest:
+    """Validates Constraint{} fields; raises SpecError naming the constraint, field and value."""
+    where = f"Constraint '{name}'"
+    model, meas = _model_and_meas(fields, where)
+    target, lower, upper = _targets(fields, model, where)
+    weight = _weight(fields.get("weight", defaults["weight"]), where)
+    priority = _priority(fields.get("priority", defaults["priority"]), where)
+    ctrl_lower, ctrl_upper = _controllers(fields, where)
+    sided = [k for k in fields if k not in ("target_lower", "target_upper") and k.endswith(("_lower", "_upper"))]
+    if not isinstance(model, Double) and sided:
+        raise SpecError(f"{where}: a {model.TYPE} constraint takes one controller for both sides; remove {', '.join(sided)}")
+    return ConstraintRequest(name, group, model, meas, target, lower, upper, weight, priority, ctrl_lower, ctrl_upper)
+
+
+def _model_and_meas(fields: Mapping[str, Any], where: str) -> tuple[Expr, Expr]:
+    expr, model, meas = fields.get("expr"), fields.get("model"), fields.get("meas")
+    if expr is not None and (model is not None or meas is not None):
+        raise SpecError(f"{where}: give either expr, or model (and meas), not both")
+    if expr is None and model is None:
+        raise SpecError(f"{where}: the field expr (or model) is required")
+    model = expr if expr is not None else model
+    meas = expr if expr is not None else (meas if meas is not None else model)
+    for field_name, value in (("expr" if expr is not None else "model", model), ("meas", meas)):
+        if not isinstance(value, (Double, Vector, Rotation, Frame)):
+            raise SpecError(
+                f"{where}: field {field_name} must be a Double, Vector, Rotation or Frame expression, "
+                f"got {type_name(value)}"
+            )
+    if type(model) is not type(meas):
+        raise SpecError(f"{where}: model and meas must have the same type, got {model.TYPE} and {meas.TYPE}")
+    return model, meas
+
+
+def _finite_or_flag(value: Any, field_name: str, where: str) -> Any:
+    """A bound: a number (NaN refused; ±1e20 or ±inf mean 'no bound') or an expression."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, Expr)):
+        raise SpecError(f"{where}: field {field_name} must be a number or an expression, got {type_name(value)}")
+    if isinstance(value, (int, float)):
+        if math.isnan(value):
+            raise SpecError(f"{where}: field {field_name} is NaN")
+        if abs(value) >= NO_BOUND:
+            return math.copysign(math.inf, value)
+        return float(value)
+    return value
+
+
+def _targets(fields: Mapping[str, Any], model: Expr, where: str) -> tuple[Any, Any, Any]:
+    target, lower, upper = fields.get("target"), fields.get("target_lower"), fields.get("target_upper")
+    if target is not None and (lower is not None or upper is not None):
+        raise SpecError(f"{where}: give either target, or target_lower/target_upper, not both")
+    if not isinstance(model, Double):
+        if lower is not None or upper is not None:
+            raise SpecError(f"{where}: a {model.TYPE} constraint takes only target (an equality), not bounds")
+        if target is not None and not isinstance(target, type(model)):
+            raise SpecError(f"{where}: field target must be a {model.TYPE} like expr, got {type_name(target)}")
+        return target, None, None
+    if lower is None and upper is None:
+        target = _finite_or_flag(0.0 if target is None else target, "target", where)
+        if isinstance(target, float) and math.isinf(target):
+            raise SpecError(f"{where}: field target = {target} must be finite")
+        return target, None, None
+    lower = -math.inf if lower is None else _finite_or_flag(lower, "target_lower", where)
+    upper = math.inf if upper is None else _finite_or_flag(upper, "target_upper", where)
+    if isinstance(lower, float) and isinstance(upper, float) and lower > upper:
+        raise SpecError(f"{where}: target_lower = {lower} is greater than target_upper = {upper}")
+    return None, lower, upper
+
+
+def _weight(value: Any, where: str) -> Double:
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if not math.isfinite(value) or value < 0:
+            raise SpecError(f"{where}: field weight = {value} must be a finite number >= 0")
+        return Double(float(value))
+    if isinstance(value, Double):
+        return value
+    raise SpecError(f"{where}: field weight must be a number or a Double expression, got {type_name(value)}")
+
+
+def _priority(value: Any, where: str) -> int:
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if not isinstance(value, int) or isinstance(value, bool) or value not in (0, 1, 2):
+        raise SpecError(
+            f"{where}: field priority = {value!r}; valid: 0 (hard, used in initialization), 1 (hard), 2 (soft)"
+        )
+    return value
+
+
+def _controllers(fields: Mapping[str, Any], where: str) -> tuple[Controller, Controller]:
+    both, low, high = fields.get("controller"), fields.get("controller_lower"), fields.get("controller_upper")
+    if both is not None and (low is not None or high is not None):
+        raise SpecError(f"{where}: give either controller, or controller_lower/controller_upper, not both")
+    low_kind = controller_kind(low or both or "proportional", where)
+    high_kind = controller_kind(high or both or "proportional", where)
+    params = {k: v for k, v in fields.items() if k not in CONSTRAINT_FIELDS}
+    known = set(low_kind.defaults) | set(high_kind.defaults)
+    for key in params:
+        base = key.removesuffix("_lower").removesuffix("_upper")
+        if base not in known:
+            valid = ", ".join(CONSTRAINT_FIELDS[1:] + tuple(sorted(known)))
+            raise SpecError(f"{where}: unknown field '{key}'; valid fields: {valid} (a controller parameter may end in _lower or _upper)")
+
+    def side(kind, suffix: str) -> Controller:
+        chosen = {k: params[f"{k}{suffix}"] if f"{k}{suffix}" in params else params[k]
+                  for k in kind.defaults if f"{k}{suffix}" in params or k in params}
+        return Controller(kind.name, kind.parameters(chosen, where))
+
+    return side(low_kind, "_lower"), side(high_kind, "_upper")
+
+
+def expand(request: ConstraintRequest) -> list[ScalarConstraint]:
+    """The scalar rows of one checked Constraint{}."""
+    model, meas = request.model, request.meas
+    if isinstance(model, Double):
+        return _scalar_rows(request)
+    if isinstance(model, Vector):
+        target = request.target if request.target is not None else Vector.Zero()
+        pairs = _components(model - target, meas - target, ("x", "y", "z"))
+    elif isinstance(model, Rotation):
+        t = inv(request.target) if request.target is not None else None
+        m = getRotVec(model * t if t is not None else model)
+        s = getRotVec(meas * t if t is not None else meas)
+        pairs = _components(m, s, ("rotx", "roty", "rotz"))
+    else:
+        t = inv(request.target) if request.target is not None else None
+        m, s = (model * t, meas * t) if t is not None else (model, meas)
+        pairs = _components(origin(m), origin(s), ("x", "y", "z")) + _components(
+            getRotVec(rotation(m)), getRotVec(rotation(s)), ("rotx", "roty", "rotz")
+        )
+    return [_row(request, f"{request.name}_{suffix}", m, s, 0.0, 0.0) for suffix, m, s in pairs]
+
+
+def _components(model: Vector, meas: Vector, suffixes: tuple[str, str, str]):
+    return [(sfx, f(model), f(meas)) for sfx, f in zip(suffixes, (coord_x, coord_y, coord_z))]
+
+
+def _scalar_rows(request: ConstraintRequest) -> list[ScalarConstraint]:
+    model, meas, name = request.model, request.meas, request.name
+    if request.target is not None:
+        if isinstance(request.target, Expr):
+            return [_row(request, name, model - request.target, meas - request.target, 0.0, 0.0)]
+        return [_row(request, name, model, meas, request.target, request.target)]
+    lower, upper = request.target_lower, request.target_upper
+    if not isinstance(lower, Expr) and not isinstance(upper, Expr):
+        return [_row(request, name, model, meas, lower, upper)]
+    rows = []
+    for side, bound in (("lower", lower), ("upper", upper)):
+        if isinstance(bound, Expr):
+            limits = (0.0, math.inf) if side == "lower" else (-math.inf, 0.0)
+            rows.append(_row(request, f"{name}_{side}", model - bound, meas - bound, *limits))
+        elif not math.isinf(bound):
+            limits = (bound, math.inf) if side == "lower" else (-math.inf, bound)
+            rows.append(_row(request, f"{name}_{side}", model, meas, *limits))
+    return rows
+
+
+def _row(request: ConstraintRequest, name: str, model: Double, meas: Double, lower: float, upper: float):
+    return ScalarConstraint(
+        name=name, group=request.group, model=model, meas=meas, target_lower=lower, target_upper=upper,
+        controller_lower=request.controller_lower, controller_upper=request.controller_upper,
+        priority=request.priority, weight=request.weight, source=request.name,
+    )

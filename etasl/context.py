@@ -1,0 +1,360 @@
+"""The Context: the complete definition of a task (variables, constraints, monitors, inputs, outputs, groups).
+
+The Python methods mirror the Lua primitives one to one, with the same field names:
+``ctx.variable`` (Variable{}), ``ctx.constraint`` (Constraint{}), ``ctx.box_constraint``
+(BoxConstraint{}), ``ctx.velocity_constraint`` (VelocityConstraint{}), ``ctx.monitor`` (Monitor{}),
+``ctx.create_input_channel_*``, ``ctx.set_output_expression``, ``ctx.push_group``/``pop_group`` or
+``with ctx.group(name):``, ``ctx.activate_cmd``, ``ctx.set_finish_status``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from dataclasses import dataclass
+from typing import Any, Iterator
+
+import casadi as ca
+import numpy as np
+
+from . import constraints as cons
+from .errors import SpecError
+from .expr import Double, Expr, Frame, Rotation, Twist, Vector, Wrench, constant, derivative
+from .expr.types import type_name
+from .groups import ROOT, Groups
+
+VARIABLE_TYPES = ("robot", "feature", "time", "uncertainty", "uncertaintyfeature")
+INPUT_TYPES: dict[str, type[Expr]] = {
+    "Scalar": Double, "Vector": Vector, "Rotation": Rotation, "Frame": Frame, "Twist": Twist, "Wrench": Wrench,
+}
+
+
+@dataclass(frozen=True)
+class Variable:
+    """A scalar variable: ``robot`` (actuated joint), ``feature``, ``time``, ``uncertainty``, ``uncertaintyfeature``."""
+
+    name: str
+    vartype: str
+    initial: float
+    weight: Double
+    expr: Double
+
+    @property
+    def symbol(self) -> ca.SX:
+        return self.expr.sx
+
+
+@dataclass(frozen=True)
+class BoxConstraint:
+    """A bound on the velocity of one variable."""
+
+    name: str
+    group: str
+    var_name: str
+    lower: float
+    upper: float
+    tags: str = ""
+
+
+@dataclass(frozen=True)
+class Monitor:
+    """Fires ``actionname(argument)`` once when ``expr`` leaves [lower, upper] (edge triggered)."""
+
+    name: str
+    group: str
+    expr: Double
+    lower: float
+    upper: float
+    actionname: str
+    argument: str
+
+    @property
+    def full_name(self) -> str:
+        return f"{self.group}.{self.name}"
+
+
+@dataclass(frozen=True)
+class InputChannel:
+    """A value set by the driver each tick (with an optional time derivative, the feedforward)."""
+
+    name: str
+    type_name: str
+    expr: Expr
+    symbols: ca.SX  # the channel's scalar symbols, column-major
+    default: np.ndarray  # their values when nothing was set
+
+
+class Context:
+    """Variables, constraints, monitors, inputs, outputs and groups of one task."""
+
+    def __init__(self) -> None:
+        self.variables: dict[str, Variable] = {}
+        self.rows: list[cons.ScalarConstraint] = []
+        self.constraint_names: set[str] = set()
+        self.boxes: list[BoxConstraint] = []
+        self.monitors: list[Monitor] = []
+        self.inputs: dict[str, InputChannel] = {}
+        self.outputs: dict[str, Expr] = {}
+        self.groups = Groups()
+        self.start_times: dict[str, Double] = {}
+        self.start_time_values: dict[str, float] = {ROOT: 0.0}
+        self.clock = 0.0  # the controller's time, used when a group is activated
+        self.finished = False
+        self.defaultK, self.defaultweight, self.defaultpriority = 4.0, 1.0, 2
+        self.defaultname, self.defaultname_counter = "no_name", 1
+        self._counters: dict[str, int] = {}
+        self.time = self.variable("time", vartype="time", initial=0.0, weight=1.0)
+
+    # --- variables ---------------------------------------------------------------------------
+    def variable(self, name: str, vartype: str = "feature", initial: float = 0.0, weight: Any = 1.0) -> Double:
+        """Variable{}: declares a scalar variable and returns its expression."""
+        where = f"Variable '{name}'"
+        if not isinstance(name, str) or not name or name.startswith("$"):
+            raise SpecError(f"Variable: field name = {name!r} must be a non-empty string")
+        if name in self.variables:
+            raise SpecError(f"{where}: a variable with this name exists already ({self.variables[name].vartype})")
+        if vartype not in VARIABLE_TYPES:
+            raise SpecError(f"{where}: field vartype = {vartype!r}; valid: {', '.join(VARIABLE_TYPES[:2] + VARIABLE_TYPES[3:])}")
+        initial = _finite(initial, "initial", where)
+        if isinstance(weight, (int, float)) and not isinstance(weight, bool):
+            weight = Double(_finite(weight, "weight", where))
+        elif not isinstance(weight, Double):
+            raise SpecError(f"{where}: field weight must be a number or a Double expression, got {type_name(weight)}")
+        expr = Double(ca.SX.sym(name))
+        self.variables[name] = Variable(name, vartype, initial, weight, expr)
+        return expr
+
+    def has_variable(self, name: str) -> bool:
+        return name in self.variables
+
+    def get_scalar_expr(self, name: str) -> Double:
+        """The expression of a variable by name (getScalarExpr)."""
+        if name not in self.variables:
+            raise SpecError(f"getScalarExpr: unknown variable {name!r}; known: {', '.join(self.variables)}")
+        return self.variables[name].expr
+
+    def variables_of(self, *vartypes: str) -> list[Variable]:
+        return [v for v in self.variables.values() if v.vartype in vartypes]
+
+    def set_initial_scalar_values(self, values: dict[str, float]) -> None:
+        """setInitialScalarValues{name=value, ...}."""
+        for name, value in values.items():
+            var = self.variables.get(name)
+            if var is None:
+                raise SpecError(f"setInitialScalarValues: unknown variable {name!r}")
+            self.variables[name] = Variable(name, var.vartype, _finite(value, "initial", name), var.weight, var.expr)
+
+    def deriv(self, e: Expr, varname: str) -> Expr:
+        """The derivative expression of e with respect to a variable given by name."""
+        return derivative(e, self.get_scalar_expr(varname))
+
+    # --- constraints -------------------------------------------------------------------------
+    def constraint(self, **fields: Any) -> str:
+        """Constraint{}: adds an equality or inequality constraint; returns its full name.
+
+        Fields: name, expr (or model and meas), target or target_lower/target_upper, K (or any
+        controller parameter, optionally with _lower/_upper), weight, priority, controller,
+        controller_lower, controller_upper.
+        """
+        fields = {k: v for k, v in fields.items() if v is not None and k != "context"}
+        name = fields.pop("name", None) or self._default_name()
+        full = f"{self.groups.current}.{name}"
+        if full in self.constraint_names:
+            raise SpecError(f"Constraint '{name}': a constraint with this name exists already in group {self.groups.current}")
+        defaults = {"weight": self.defaultweight, "priority": self.defaultpriority}
+        request = cons.check_request(fields, name, self.groups.current, defaults)
+        self._check_variables_known(request.model, f"Constraint '{name}'")
+        self.rows.extend(cons.expand(request))
+        self.constraint_names.add(full)
+        return full
+
+    def _default_name(self) -> str:
+        name = f"{self.defaultname}{self.defaultname_counter}"
+        self.defaultname_counter += 1
+        return name
+
+    def _counted(self, prefix: str) -> str:
+        self._counters[prefix] = self._counters.get(prefix, 0) + 1
+        return f"{prefix}{self._counters[prefix]}"
+
+    def _check_variables_known(self, e: Expr, where: str) -> None:
+        known = set(self.variables) | {s.name() for ch in self.inputs.values() for s in ca.symvar(ch.symbols)}
+        known |= {f"start_time:{g}" for g in self.start_times}
+        unknown = sorted(e.dependencies() - known)
+        if unknown:
+            raise SpecError(f"{where}: uses variable(s) {', '.join(unknown)} that are not declared in this context")
+
+    def box_constraint(self, var_name: str, lower: float = -math.inf, upper: float = math.inf, tags: str = "",
+                       name: str | None = None) -> None:
+        """BoxConstraint{}: bounds the velocity of a variable."""
+        where = f"BoxConstraint on '{var_name}'"
+        if var_name not in self.variables:
+            raise SpecError(f"{where}: unknown variable {var_name!r}; known: {', '.join(self.variables)}")
+        lower, upper = _bound(lower, "lower", where), _bound(upper, "upper", where)
+        if lower > upper:
+            raise SpecError(f"{where}: lower = {lower} is greater than upper = {upper}")
+        self.boxes.append(BoxConstraint(name or self._counted("box"), self.groups.current, var_name, lower, upper, tags))
+
+    def velocity_constraint(self, expr: Double, name: str | None = None, target_velocity: float = 0.0,
+                            weight: Any = 1.0, priority: int = 2) -> str:
+        """VelocityConstraint{}: asks d(expr)/dt = target_velocity (a pure feedforward, K = 0)."""
+        name = name or self._counted("velocityconstraint_")
+        if not isinstance(expr, Double):
+            raise SpecError(f"VelocityConstraint '{name}': field expr must be a Double expression, got {type_name(expr)}")
+        moving = expr - constant(float(target_velocity)) * self.time
+        return self.constraint(name=name, expr=moving, K=0.0, weight=weight, priority=priority)
+
+    # --- monitors ----------------------------------------------------------------------------
+    def monitor(self, expr: Double, actionname: str, name: str | None = None, lower: float | None = None,
+                upper: float | None = None, argument: str = "") -> str:
+        """Monitor{}: fires actionname(argument) once when expr leaves [lower, upper]."""
+        name = name or self._counted("monitor")
+        where = f"Monitor '{name}'"
+        if not isinstance(expr, Double):
+            raise SpecError(f"{where}: field expr must be a Double expression, got {type_name(expr)}")
+        if lower is None and upper is None:
+            raise SpecError(f"{where}: give lower and/or upper")
+        if not isinstance(actionname, str) or not actionname:
+            raise SpecError(f"{where}: field actionname must be a non-empty string")
+        low = -math.inf if lower is None else _bound(lower, "lower", where)
+        high = math.inf if upper is None else _bound(upper, "upper", where)
+        full = f"{self.groups.current}.{name}"
+        if any(m.full_name == full for m in self.monitors):
+            raise SpecError(f"{where}: a monitor with this name exists already in group {self.groups.current}")
+        self._check_variables_known(expr, where)
+        self.monitors.append(Monitor(name, self.groups.current, expr, low, high, actionname, str(argument or "")))
+        return full
+
+    # --- inputs and outputs ------------------------------------------------------------------
+    def create_input_channel(self, type_name_: str, name: str, default: Any = None) -> Expr:
+        """createInputChannel<Type>(name, default): an expression whose value the driver sets."""
+        if type_name_ not in INPUT_TYPES:
+            raise SpecError(f"createInputChannel: unknown type {type_name_!r}; valid: {', '.join(INPUT_TYPES)}")
+        if not isinstance(name, str) or not name:
+            raise SpecError("createInputChannel: the name must be a non-empty string")
+        if name in self.inputs:
+            raise SpecError(f"createInputChannel{type_name_}: an input channel {name!r} exists already")
+        cls = INPUT_TYPES[type_name_]
+        n_rows, n_cols = cls.SHAPE
+        symbols = ca.SX.sym(f"input:{name}", n_rows * n_cols)
+        expr = cls(ca.reshape(symbols, n_rows, n_cols))
+        value = _default_input_value(cls, default, name)
+        self.inputs[name] = InputChannel(name, type_name_, expr, symbols, value)
+        return expr
+
+    def create_input_channel_scalar(self, name: str, default: float = 0.0) -> Double:
+        return self.create_input_channel("Scalar", name, default)
+
+    def create_input_channel_vector(self, name: str, default: Any = None) -> Vector:
+        return self.create_input_channel("Vector", name, default)
+
+    def create_input_channel_rotation(self, name: str, default: Any = None) -> Rotation:
+        return self.create_input_channel("Rotation", name, default)
+
+    def create_input_channel_frame(self, name: str, default: Any = None) -> Frame:
+        return self.create_input_channel("Frame", name, default)
+
+    def create_input_channel_twist(self, name: str, default: Any = None) -> Twist:
+        return self.create_input_channel("Twist", name, default)
+
+    def create_input_channel_wrench(self, name: str, default: Any = None) -> Wrench:
+        return self.create_input_channel("Wrench", name, default)
+
+    def set_output_expression(self, name: str, expr: Expr) -> None:
+        """setOutputExpression: an expression the controller reports each tick under ``name``."""
+        if not isinstance(expr, Expr):
+            raise SpecError(f"setOutputExpression '{name}': needs an expression, got {type_name(expr)}")
+        if name in self.outputs:
+            raise SpecError(f"setOutputExpression: an output {name!r} exists already")
+        self._check_variables_known(expr, f"output '{name}'")
+        self.outputs[name] = expr
+
+    # --- groups ------------------------------------------------------------------------------
+    def push_group(self, name: str) -> str:
+        return self.groups.push(name)
+
+    def pop_group(self) -> str:
+        return self.groups.pop()
+
+    @contextlib.contextmanager
+    def group(self, name: str) -> Iterator[str]:
+        """``with ctx.group("name"):`` defines constraints and monitors in the group ``<current>.name``."""
+        full = self.push_group(name)
+        try:
+            yield full
+        finally:
+            self.pop_group()
+
+    def group_name(self) -> str:
+        return self.groups.current
+
+    def active_group_names(self) -> list[str]:
+        return [g for g in self.groups.known if g in self.groups.active]
+
+    def activate_cmd(self, cmd: str) -> None:
+        """activate_cmd("+a -b -prefix*"): changes the set of active groups; +name restarts its clock."""
+        started, _ = self.groups.apply(cmd)
+        for group in started:
+            self.start_time_values[group] = self.clock
+
+    def activate(self, name: str) -> None:
+        self.activate_cmd(f"+{name}")
+
+    def deactivate(self, name: str) -> None:
+        self.activate_cmd(f"-{name}")
+
+    def deactivate_all(self) -> None:
+        self.activate_cmd("-*")
+
+    def get_start_time(self, name: str | None = None) -> Double:
+        """The time at which a group (default: the current one) was last activated."""
+        group = self.groups.resolve(name) if name else self.groups.current
+        if group not in self.start_times:
+            self.start_times[group] = Double(ca.SX.sym(f"start_time:{group}"))
+            self.start_time_values.setdefault(group, 0.0)
+        return self.start_times[group]
+
+    # --- finishing ---------------------------------------------------------------------------
+    def set_finish_status(self) -> None:
+        self.finished = True
+
+    def get_finish_status(self) -> bool:
+        return self.finished
+
+    def clear_finish_status(self) -> None:
+        self.finished = False
+
+    def __str__(self) -> str:
+        from .describe import describe
+
+        return describe(self)
+
+
+def _finite(value: Any, field_name: str, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise SpecError(f"{where}: field {field_name} must be a number, got {type_name(value)}")
+    if not math.isfinite(value):
+        raise SpecError(f"{where}: field {field_name} = {value} must be finite")
+    return float(value)
+
+
+def _bound(value: Any, field_name: str, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or value != value:
+        raise SpecError(f"{where}: field {field_name} = {value!r} must be a number")
+    value = float(value)
+    return math.copysign(math.inf, value) if abs(value) >= cons.NO_BOUND else value
+
+
+def _default_input_value(cls: type[Expr], default: Any, name: str) -> np.ndarray:
+    """The column-major values of an input channel's symbols."""
+    if default is None:
+        value = Twist.Zero() if cls in (Twist, Wrench) else {
+            Double: Double(0.0), Vector: Vector.Zero(), Rotation: Rotation.Identity(), Frame: Frame.Identity()
+        }[cls]
+    elif isinstance(default, Expr):
+        value = default
+    else:
+        value = constant(default)
+    if value.sx.shape != cls.SHAPE or not value.is_constant():
+        raise SpecError(f"input channel {name!r}: the default must be a constant {cls.TYPE}")
+    return np.array(ca.evalf(ca.vec(value.sx)), dtype=float).reshape(-1)

@@ -1,0 +1,452 @@
+"""The named functions of eTaSL expressions (Appendix A and the original's extras), by their Lua names."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..errors import ExpressionTypeError
+from .operators import pos_of, rot_of, wrap
+from .types import (
+    Aux,
+    Double,
+    Expr,
+    Frame,
+    Quaternion,
+    Rotation,
+    Twist,
+    Vector,
+    Wrench,
+    as_double,
+    expect,
+    merge_aux,
+    type_name,
+)
+
+# --- constants and constructors ---------------------------------------------------------------
+
+
+def constant(value: Any) -> Expr:
+    """A constant expression: a number -> Double, 3 numbers -> Vector, 3x3 -> Rotation, 4x4 -> Frame."""
+    if isinstance(value, Expr):
+        if not value.is_constant():
+            raise ExpressionTypeError(
+                f"constant() needs a value; got a {value.TYPE} expression of {sorted(value.dependencies())}"
+            )
+        return value
+    if isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool):
+        return Double(float(value))
+    array = np.asarray(value, dtype=float)
+    if array.shape in ((3,), (3, 1)):
+        return Vector(ca.SX(array.reshape(3, 1)))
+    if array.shape == (3, 3):
+        return Rotation(ca.SX(array))
+    if array.shape == (4, 4):
+        return Frame(ca.SX(array[:3, :]))
+    if array.shape == (6,):
+        raise ExpressionTypeError("constant() of 6 numbers is ambiguous: use Twist(...) or Wrench(...)")
+    raise ExpressionTypeError(f"constant() cannot make an expression of a value of shape {array.shape}")
+
+
+Constant = constant
+
+
+def vector(x: Any, y: Any, z: Any) -> Vector:
+    """A Vector expression from three Double expressions or numbers."""
+    parts = [as_double(c, f"vector() component {axis}") for c, axis in zip((x, y, z), "xyz")]
+    return wrap(Vector, ca.vertcat(*(p.sx for p in parts)), *parts)
+
+
+def _axis_angle_matrix(axis: ca.SX, angle: ca.SX) -> ca.SX:
+    """Rodrigues: I + sin(a) [k]x + (1 - cos(a)) [k]x^2 for a unit axis k."""
+    k = ca.skew(axis)
+    return ca.SX.eye(3) + ca.sin(angle) * k + (1 - ca.cos(angle)) * ca.mtimes(k, k)
+
+
+def rot(axis: Any, angle: Any) -> Rotation:
+    """Rotation about a constant axis (normalized here) by an angle expression."""
+    axis_value = np.asarray(axis.value() if isinstance(axis, Expr) else axis, dtype=float).reshape(3)
+    length = np.linalg.norm(axis_value)
+    if length == 0.0:
+        raise ExpressionTypeError("rot(axis, angle): the axis must not be the zero vector")
+    a = as_double(angle, "rot() angle")
+    return wrap(Rotation, _axis_angle_matrix(ca.SX(axis_value / length), a.sx), a)
+
+
+def rotVec(axis: Vector, angle: Any) -> Rotation:
+    """Rotation about an axis expression (normalized here) by an angle expression."""
+    axis = expect(axis, Vector, "rotVec() axis")
+    a = as_double(angle, "rotVec() angle")
+    unit = axis.sx / ca.norm_2(axis.sx)
+    return wrap(Rotation, _axis_angle_matrix(unit, a.sx), axis, a)
+
+
+def _elementary(index: int, angle: Any, name: str) -> Rotation:
+    a = as_double(angle, f"{name}() angle")
+    c, s = ca.cos(a.sx), ca.sin(a.sx)
+    i, j = [(1, 2), (2, 0), (0, 1)][index]
+    m = ca.SX.eye(3)
+    m[i, i], m[j, j], m[i, j], m[j, i] = c, c, -s, s
+    return wrap(Rotation, m, a)
+
+
+def rot_x(angle: Any) -> Rotation:
+    return _elementary(0, angle, "rot_x")
+
+
+def rot_y(angle: Any) -> Rotation:
+    return _elementary(1, angle, "rot_y")
+
+
+def rot_z(angle: Any) -> Rotation:
+    return _elementary(2, angle, "rot_z")
+
+
+def frame(*parts: Expr) -> Frame:
+    """frame(R, p), frame(R) or frame(p): a pose from a rotation and/or an origin."""
+    if len(parts) == 1:
+        return Frame(parts[0])
+    if len(parts) != 2:
+        raise ExpressionTypeError(f"frame() takes (R, p), (R) or (p); got {len(parts)} arguments")
+    r = expect(parts[0], Rotation, "frame() rotation")
+    p = expect(parts[1], Vector, "frame() origin")
+    return wrap(Frame, ca.horzcat(r.sx, p.sx), r, p)
+
+
+def twist(vel: Vector, rotvel: Vector) -> Twist:
+    v = expect(vel, Vector, "twist() velocity")
+    w = expect(rotvel, Vector, "twist() rotational velocity")
+    return wrap(Twist, ca.vertcat(v.sx, w.sx), v, w)
+
+
+def wrench(force_: Vector, torque_: Vector) -> Wrench:
+    f = expect(force_, Vector, "wrench() force")
+    t = expect(torque_, Vector, "wrench() torque")
+    return wrap(Wrench, ca.vertcat(f.sx, t.sx), f, t)
+
+
+def construct_rotation_from_vectors(u1: Vector, u2: Vector, u3: Vector) -> Rotation:
+    """A rotation whose columns are the given (orthonormal, right-handed) vectors."""
+    cols = [expect(u, Vector, f"construct_rotation_from_vectors() argument {i + 1}") for i, u in enumerate((u1, u2, u3))]
+    return wrap(Rotation, ca.horzcat(*(c.sx for c in cols)), *cols)
+
+
+# --- Double functions --------------------------------------------------------------------------
+
+
+def _unary(fn, name: str):
+    def apply(d: Any) -> Double:
+        x = as_double(d, f"{name}() argument")
+        return wrap(Double, fn(x.sx), x)
+
+    apply.__name__ = name
+    apply.__doc__ = f"{name} of a Double expression."
+    return apply
+
+
+sin = _unary(ca.sin, "sin")
+cos = _unary(ca.cos, "cos")
+tan = _unary(ca.tan, "tan")
+asin = _unary(ca.asin, "asin")
+acos = _unary(ca.acos, "acos")
+atan = _unary(ca.atan, "atan")
+exp = _unary(ca.exp, "exp")
+log = _unary(ca.log, "log")
+sqrt = _unary(ca.sqrt, "sqrt")
+abs = _unary(ca.fabs, "abs")  # noqa: A001 - the eTaSL name
+sqr = _unary(lambda x: x * x, "sqr")
+
+
+def atan2(y: Any, x: Any) -> Double:
+    """Angle of (x, y) in ]-pi, pi]."""
+    a, b = as_double(y, "atan2() y"), as_double(x, "atan2() x")
+    return wrap(Double, ca.atan2(a.sx, b.sx), a, b)
+
+
+def minimum(a: Any, b: Any) -> Double:
+    x, y = as_double(a, "minimum() argument"), as_double(b, "minimum() argument")
+    return wrap(Double, ca.fmin(x.sx, y.sx), x, y)
+
+
+def maximum(a: Any, b: Any) -> Double:
+    x, y = as_double(a, "maximum() argument"), as_double(b, "maximum() argument")
+    return wrap(Double, ca.fmax(x.sx, y.sx), x, y)
+
+
+def saturate(d: Any, lower: Any, upper: Any) -> Double:
+    """d clamped to [lower, upper]."""
+    return minimum(maximum(d, lower), upper)
+
+
+def fmod(d: Any, divisor: Any) -> Double:
+    """The remainder of d / divisor with the sign of d (C fmod)."""
+    x, y = as_double(d, "fmod() argument"), as_double(divisor, "fmod() divisor")
+    return wrap(Double, ca.fmod(x.sx, y.sx), x, y)
+
+
+def _same_type(b: Any, c: Any, name: str) -> tuple[Expr, Expr]:
+    b = as_double(b, f"{name}() branch") if not isinstance(b, Expr) else b
+    c = as_double(c, f"{name}() branch") if not isinstance(c, Expr) else c
+    if type(b) is not type(c):
+        raise ExpressionTypeError(f"{name}(): both branches must have the same type, got {b.TYPE} and {c.TYPE}")
+    return b, c
+
+
+def conditional(a: Any, b: Any, c: Any) -> Expr:
+    """b if a >= 0, otherwise c (any expression type for b and c)."""
+    test = as_double(a, "conditional() test")
+    b, c = _same_type(b, c, "conditional")
+    return wrap(type(b), ca.if_else(test.sx >= 0, b.sx, c.sx), test, b, c)
+
+
+def near_zero(a: Any, tolerance: float, b: Any, c: Any) -> Expr:
+    """b if |a| <= tolerance, otherwise c."""
+    test = as_double(a, "near_zero() test")
+    tol = as_double(tolerance, "near_zero() tolerance")
+    b, c = _same_type(b, c, "near_zero")
+    return wrap(type(b), ca.if_else(ca.fabs(test.sx) <= tol.sx, b.sx, c.sx), test, tol, b, c)
+
+
+def blockwave(t: Any, period: float, level1: float, level2: float) -> Double:
+    """A square wave of time t: level1 during the first half of each period, level2 during the second."""
+    x = as_double(t, "blockwave() time")
+    phase = ca.fmod(x.sx, float(period))
+    phase = ca.if_else(phase < 0, phase + float(period), phase)
+    return wrap(Double, ca.if_else(phase < float(period) / 2, float(level1), float(level2)), x)
+
+
+# --- caching and non-differentiated nodes -----------------------------------------------------
+
+
+def cached(*args: Any) -> Expr:
+    """cached(e) or cached(name, e): shares a sub-expression; SX graphs share nodes already."""
+    expr = args[-1]
+    if not isinstance(expr, Expr) or len(args) > 2:
+        raise ExpressionTypeError("cached() takes (expression) or (name, expression)")
+    return expr
+
+
+def make_constant(e: Any) -> Expr:
+    """The value of e, but with no derivatives (it counts as constant when differentiating)."""
+    e = as_double(e) if not isinstance(e, Expr) else e
+    aux = Aux.create("c", e)
+    return type(e)(aux.symbol, aux=merge_aux(e.aux, (aux,)))
+
+
+def initial_value(time: Any, e: Any) -> Expr:
+    """The value of e at its first evaluation, frozen from then on (no derivatives)."""
+    as_double(time, "initial_value() time")
+    e = as_double(e) if not isinstance(e, Expr) else e
+    aux = Aux.create("i", e)
+    return type(e)(aux.symbol, aux=merge_aux(e.aux, (aux,)))
+
+
+def is_constant(e: Expr) -> bool:
+    return e.is_constant()
+
+
+def getDependencies(e: Expr) -> list[str]:
+    """The names of the variables e depends on, sorted."""
+    return sorted(e.dependencies())
+
+
+# --- Vector -------------------------------------------------------------------------------------
+
+
+def dot(a: Vector, b: Vector) -> Double:
+    a, b = expect(a, Vector, "dot() argument"), expect(b, Vector, "dot() argument")
+    return wrap(Double, ca.dot(a.sx, b.sx), a, b)
+
+
+def cross(a: Vector, b: Vector) -> Vector:
+    a, b = expect(a, Vector, "cross() argument"), expect(b, Vector, "cross() argument")
+    return wrap(Vector, ca.cross(a.sx, b.sx), a, b)
+
+
+def squared_norm(v: Vector) -> Double:
+    v = expect(v, Vector, "squared_norm() argument")
+    return wrap(Double, ca.dot(v.sx, v.sx), v)
+
+
+def norm(v: Vector) -> Double:
+    v = expect(v, Vector, "norm() argument")
+    return wrap(Double, ca.norm_2(v.sx), v)
+
+
+def normalized(v: Vector) -> Vector:
+    v = expect(v, Vector, "normalized() argument")
+    return wrap(Vector, v.sx / ca.norm_2(v.sx), v)
+
+
+def _coordinate(index: int, name: str):
+    def extract(v: Vector) -> Double:
+        v = expect(v, Vector, f"{name}() argument")
+        return wrap(Double, v.sx[index], v)
+
+    extract.__name__ = name
+    return extract
+
+
+coord_x = _coordinate(0, "coord_x")
+coord_y = _coordinate(1, "coord_y")
+coord_z = _coordinate(2, "coord_z")
+
+
+# --- Rotation and Frame -----------------------------------------------------------------------
+
+
+def inv(x: Expr) -> Expr:
+    """Inverse of a Rotation (transpose), a Frame (R^T, -R^T p) or a Quaternion (conjugate over norm²)."""
+    if isinstance(x, Rotation):
+        return wrap(Rotation, x.sx.T, x)
+    if isinstance(x, Frame):
+        rt = rot_of(x).T
+        return wrap(Frame, ca.horzcat(rt, -ca.mtimes(rt, pos_of(x))), x)
+    if isinstance(x, Quaternion):
+        conj = ca.vertcat(x.sx[0], -x.sx[1:])
+        return wrap(Quaternion, conj / ca.dot(x.sx, x.sx), x)
+    raise ExpressionTypeError(f"inv() is defined for Rotation, Frame and Quaternion, got {type_name(x)}")
+
+
+def _unit(index: int, name: str):
+    def column(r: Rotation) -> Vector:
+        r = expect(r, Rotation, f"{name}() argument")
+        return wrap(Vector, r.sx[:, index], r)
+
+    column.__name__ = name
+    return column
+
+
+unit_x = _unit(0, "unit_x")
+unit_y = _unit(1, "unit_y")
+unit_z = _unit(2, "unit_z")
+
+
+def origin(f: Frame) -> Vector:
+    f = expect(f, Frame, "origin() argument")
+    return wrap(Vector, pos_of(f), f)
+
+
+def rotation(f: Frame) -> Rotation:
+    f = expect(f, Frame, "rotation() argument")
+    return wrap(Rotation, rot_of(f), f)
+
+
+def getRotVec(r: Rotation) -> Vector:
+    """The rotation vector (axis times angle, angle in [0, pi]) of a rotation.
+
+    With v = vee(R - R^T) = 2 sin(a) k and cos(a) = (trace - 1)/2, the result is v a / (2 sin a).
+    Near the identity the factor a/(2 sin a) is replaced by its series 1/2 + |v|²/48, so the value
+    and its derivative are exact there; near a half turn the axis comes from the symmetric part.
+    """
+    r = expect(r, Rotation, "getRotVec() argument")
+    m = r.sx
+    v = ca.vertcat(m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1])
+    sin2 = ca.norm_2(v)  # 2 sin(a)
+    cos2 = m[0, 0] + m[1, 1] + m[2, 2] - 1  # 2 cos(a)
+    angle = ca.atan2(sin2, cos2)
+    general = v * angle / ca.if_else(sin2 > 1e-300, sin2, 1.0)
+    near_identity = v * (0.5 + ca.dot(v, v) / 48)
+    near_half_turn = _half_turn_axis(m) * angle
+    value = ca.if_else(sin2 > 1e-6, general, ca.if_else(cos2 > 0, near_identity, near_half_turn))
+    return wrap(Vector, value, r)
+
+
+def _half_turn_axis(m: ca.SX) -> ca.SX:
+    """Unit axis of a rotation by about pi: the largest column of k k^T, signed by vee(R - R^T)."""
+    s = m + m.T - ca.SX.eye(3) * (m[0, 0] + m[1, 1] + m[2, 2] - 1)  # = 2 (1 - cos a) k k^T
+    cols = [s[:, i] for i in range(3)]
+    diag = [s[i, i] for i in range(3)]
+    best = ca.if_else(
+        diag[0] >= ca.fmax(diag[1], diag[2]), cols[0], ca.if_else(diag[1] >= diag[2], cols[1], cols[2])
+    )
+    axis = best / ca.norm_2(best)
+    v = ca.vertcat(m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1])
+    return ca.if_else(ca.dot(axis, v) < 0, -axis, axis)
+
+
+def getRPY(r: Rotation) -> tuple[Double, Double, Double]:
+    """Roll, pitch and yaw with R = RotZ(yaw) RotY(pitch) RotX(roll); pitch in [-pi/2, pi/2]."""
+    r = expect(r, Rotation, "getRPY() argument")
+    m = r.sx
+    pitch = ca.atan2(-m[2, 0], ca.sqrt(m[0, 0] ** 2 + m[1, 0] ** 2))
+    gimbal = ca.fabs(pitch) > math.pi / 2 - 1e-12
+    roll = ca.if_else(gimbal, 0.0, ca.atan2(m[2, 1], m[2, 2]))
+    yaw = ca.if_else(gimbal, ca.atan2(-m[0, 1], m[1, 1]), ca.atan2(m[1, 0], m[0, 0]))
+    return wrap(Double, roll, r), wrap(Double, pitch, r), wrap(Double, yaw, r)
+
+
+# --- Twist and Wrench -----------------------------------------------------------------------------
+
+
+def transvel(t: Twist) -> Vector:
+    t = expect(t, Twist, "transvel() argument")
+    return wrap(Vector, t.sx[:3], t)
+
+
+def rotvel(t: Twist) -> Vector:
+    t = expect(t, Twist, "rotvel() argument")
+    return wrap(Vector, t.sx[3:], t)
+
+
+def force(w: Wrench) -> Vector:
+    w = expect(w, Wrench, "force() argument")
+    return wrap(Vector, w.sx[:3], w)
+
+
+def torque(w: Wrench) -> Vector:
+    w = expect(w, Wrench, "torque() argument")
+    return wrap(Vector, w.sx[3:], w)
+
+
+def ref_point(x: Expr, p: Vector) -> Expr:
+    """Moves the reference point of a Twist or Wrench by p (expressed in the same base).
+
+    Twist: (v + w x p, w); Wrench: (f, t + f x p).
+    """
+    p = expect(p, Vector, "ref_point() point")
+    if isinstance(x, Twist):
+        return wrap(Twist, ca.vertcat(x.sx[:3] + ca.cross(x.sx[3:], p.sx), x.sx[3:]), x, p)
+    if isinstance(x, Wrench):
+        return wrap(Wrench, ca.vertcat(x.sx[:3], x.sx[3:] + ca.cross(x.sx[:3], p.sx)), x, p)
+    raise ExpressionTypeError(f"ref_point() is defined for Twist and Wrench, got {type_name(x)}")
+
+
+# --- quaternions (w, x, y, z) ----------------------------------------------------------------
+
+
+def quaternion(w: Any, v: Vector) -> Quaternion:
+    s = as_double(w, "quaternion() scalar part")
+    v = expect(v, Vector, "quaternion() vector part")
+    return wrap(Quaternion, ca.vertcat(s.sx, v.sx), s, v)
+
+
+def scalar(q: Quaternion) -> Double:
+    q = expect(q, Quaternion, "scalar() argument")
+    return wrap(Double, q.sx[0], q)
+
+
+def vec(q: Quaternion) -> Vector:
+    q = expect(q, Quaternion, "vec() argument")
+    return wrap(Vector, q.sx[1:], q)
+
+
+def toRot(q: Quaternion) -> Rotation:
+    """The rotation of a quaternion (normalized here)."""
+    q = expect(q, Quaternion, "toRot() argument")
+    u = q.sx / ca.norm_2(q.sx)
+    w, v = u[0], u[1:]
+    k = ca.skew(v)
+    return wrap(Rotation, ca.SX.eye(3) + 2 * w * k + 2 * ca.mtimes(k, k), q)
+
+
+def toQuat(r: Rotation) -> Quaternion:
+    """A unit quaternion with w >= 0 of a rotation (from its rotation vector, so it is smooth)."""
+    r = expect(r, Rotation, "toQuat() argument")
+    rv = getRotVec(r).sx
+    angle = ca.norm_2(rv)
+    half_sinc = ca.if_else(angle > 1e-8, ca.sin(angle / 2) / ca.if_else(angle > 1e-8, angle, 1.0), 0.5 - angle**2 / 48)
+    return wrap(Quaternion, ca.vertcat(ca.cos(angle / 2), rv * half_sinc), r)

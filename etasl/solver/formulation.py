@@ -1,0 +1,167 @@
+"""The velocity-resolved formulation: one compiled CasADi function gives all QP data of a tick.
+
+For a row i with task function e_i(q, chi, t):   d e_i/dt = J_i x + de_i/dt = controller(target - meas),
+so   J_i x  in  [ c_lower(tl - meas) - de/dt ,  c_upper(tu - meas) - de/dt ]   with x = (qdot, chidot).
+
+    minimize   1/2 mu x^T W_var x + 1/2 sum_soft (w_i + mu) eps_i^2
+    subject to hard rows (priority 0, 1):      lower <= J x <= upper
+               soft inequality rows:            lower <= J x + eps <= upper
+               soft equality rows:              J x + eps = b       (eps eliminated: folded into the cost)
+               box constraints:                 lb <= x <= ub
+
+Folding soft equalities leaves slack variables only for soft inequalities, so the QP has few variables.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..constraints import ScalarConstraint
+from ..context import Context, Monitor
+from ..expr.evaluate import expand_aux, variable_symbols
+from ..expr.types import Aux, Expr, merge_aux
+from .layout import StateLayout, refuse_uncertainty_features
+
+
+@dataclass(frozen=True)
+class RowBlock:
+    """Rows of one kind, with the names that error messages use."""
+
+    names: tuple[str, ...]
+
+    @property
+    def size(self) -> int:
+        return len(self.names)
+
+
+class CompiledProblem:
+    """QP data for one active set: call :meth:`evaluate` with z, then read the views.
+
+    Views (numpy arrays sharing one output buffer, refreshed by each evaluate):
+    ``var_weight`` (n), ``A_hard`` (mh x n), ``lower_hard``/``upper_hard`` (mh), ``J_eq`` (me x n),
+    ``b_eq``/``w_eq`` (me), ``J_ineq`` (mi x n), ``lower_ineq``/``upper_ineq``/``w_ineq`` (mi),
+    ``monitor_values``, ``output_values``.
+    """
+
+    def __init__(self, function: ca.Function, columns: list[str], blocks: dict[str, RowBlock],
+                 box_lower: np.ndarray, box_upper: np.ndarray, monitors: list[Monitor], output_sizes: list[int]):
+        self.function = function
+        self.columns = columns
+        self.hard, self.eq, self.ineq = blocks["hard"], blocks["eq"], blocks["ineq"]
+        self.box_lower, self.box_upper = box_lower, box_upper
+        self.monitors = monitors
+        self.z = np.zeros(function.size1_in(0))
+        self.out = np.zeros(function.size1_out(0))
+        self._buffer, self._call = function.buffer()
+        self._buffer.set_arg(0, memoryview(self.z))
+        self._buffer.set_res(0, memoryview(self.out))
+        self._make_views(output_sizes)
+
+    def _make_views(self, output_sizes: list[int]) -> None:
+        n, mh, me, mi = len(self.columns), self.hard.size, self.eq.size, self.ineq.size
+        shapes = [("var_weight", (n,)), ("A_hard", (mh, n)), ("lower_hard", (mh,)), ("upper_hard", (mh,)),
+                  ("J_eq", (me, n)), ("b_eq", (me,)), ("w_eq", (me,)), ("J_ineq", (mi, n)),
+                  ("lower_ineq", (mi,)), ("upper_ineq", (mi,)), ("w_ineq", (mi,)),
+                  ("monitor_values", (len(self.monitors),)), ("output_values", (sum(output_sizes),))]
+        offset = 0
+        for name, shape in shapes:
+            size = math.prod(shape)
+            setattr(self, name, self.out[offset:offset + size].reshape(shape, order="F"))
+            offset += size
+
+    def evaluate(self, z: np.ndarray) -> None:
+        self.z[:] = z
+        self._call()
+
+
+def _decision_columns(rows: list[ScalarConstraint], layout: StateLayout, allowed: set[str]) -> list[str]:
+    """The variables that appear in the rows' models (derivatives through make_constant are zero)."""
+    used: set[str] = set()
+    for row in rows:
+        used |= {s.name() for s in variable_symbols(row.model.sx)}
+    ordered = layout.robot + layout.feature
+    return [name for name in ordered if name in used and name in allowed]
+
+
+def compile_problem(ctx: Context, layout: StateLayout, rows: list[ScalarConstraint], monitors: list[Monitor],
+                    outputs: list[Expr], columns_from: set[str], all_soft: bool = False) -> CompiledProblem:
+    """Builds the one CasADi function that gives all QP data, monitor values and outputs of a tick.
+
+    ``columns_from`` limits the decision variables (e.g. features only, for initialization);
+    ``all_soft`` makes every row soft (initialization treats priority-0 rows as soft).
+    make_constant nodes are expanded after differentiation; initial_value nodes stay symbols of z
+    (the controller freezes their values).
+    """
+    used = set()
+    for e in [r.model for r in rows] + [r.meas for r in rows] + [m.expr for m in monitors] + outputs:
+        used |= e.dependencies()
+    refuse_uncertainty_features(ctx, used, "the task specification")
+    columns = _decision_columns(rows, layout, columns_from)
+    x = ca.vertcat(*(ctx.variables[c].symbol for c in columns)) if columns else ca.SX(0, 1)
+    w, wdot = layout.timed_symbols()
+
+    blocks = {"hard": [], "eq": [], "ineq": []}
+    for row in rows:
+        soft = all_soft or row.priority == 2
+        kind = "hard" if not soft else ("eq" if row.is_equality else "ineq")
+        blocks[kind].append(row)
+
+    def row_data(row: ScalarConstraint):
+        model = row.model.sx
+        jac = ca.jacobian(model, x) if columns else ca.SX(1, 0)
+        feedforward = -ca.jtimes(model, w, wdot)
+        meas = row.meas.sx
+        low = (-ca.inf if math.isinf(row.target_lower)
+               else row.controller_lower.bound(row.target_lower - meas, feedforward))
+        high = (ca.inf if math.isinf(row.target_upper)
+                else row.controller_upper.bound(row.target_upper - meas, feedforward))
+        return jac, low, high, row.weight.sx
+
+    def stacked(kind: str):
+        data = [row_data(r) for r in blocks[kind]]
+        n = len(columns)
+        jac = ca.vertcat(*(d[0] for d in data)) if data else ca.SX(0, n)
+        low = ca.vertcat(*(d[1] for d in data)) if data else ca.SX(0, 1)
+        high = ca.vertcat(*(d[2] for d in data)) if data else ca.SX(0, 1)
+        weight = ca.vertcat(*(d[3] for d in data)) if data else ca.SX(0, 1)
+        return jac, low, high, weight
+
+    var_weight = ca.vertcat(*(ctx.variables[c].weight.sx for c in columns)) if columns else ca.SX(0, 1)
+    h_jac, h_low, h_high, _ = stacked("hard")
+    e_jac, e_low, _, e_weight = stacked("eq")
+    i_jac, i_low, i_high, i_weight = stacked("ineq")
+    monitor_values = ca.vertcat(*(m.expr.sx for m in monitors)) if monitors else ca.SX(0, 1)
+    output_values = ca.vertcat(*(ca.vec(o.sx) for o in outputs)) if outputs else ca.SX(0, 1)
+    flat = ca.vertcat(var_weight, ca.vec(h_jac), h_low, h_high, ca.vec(e_jac), e_low, e_weight,
+                      ca.vec(i_jac), i_low, i_high, i_weight, monitor_values, output_values)
+
+    constants = tuple(a for a in all_aux(rows, monitors, outputs) if a.kind == "constant")
+    flat = expand_aux(ca.densify(flat), constants)
+    function = ca.Function("qp_data", [layout.z], [ca.densify(flat)], {"cse": True})
+    names = {k: RowBlock(tuple(r.full_name for r in blocks[k])) for k in blocks}
+    box_lower, box_upper = _box_bounds(ctx, columns)
+    sizes = [o.sx.numel() for o in outputs]
+    return CompiledProblem(function, columns, names, box_lower, box_upper, monitors, sizes)
+
+
+def all_aux(rows, monitors, outputs) -> tuple[Aux, ...]:
+    """Every auxiliary node the rows, monitors and outputs use, in creation order."""
+    groups = [r.model.aux for r in rows] + [r.meas.aux for r in rows] + [r.weight.aux for r in rows]
+    groups += [p.aux for r in rows for c in (r.controller_lower, r.controller_upper) for p in c.params.values()]
+    groups += [m.expr.aux for m in monitors] + [o.aux for o in outputs]
+    return merge_aux(*groups)
+
+
+def _box_bounds(ctx: Context, columns: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """The intersection of the active box constraints on each decision variable."""
+    lower, upper = np.full(len(columns), -np.inf), np.full(len(columns), np.inf)
+    position = {name: i for i, name in enumerate(columns)}
+    for box in ctx.boxes:
+        if box.group in ctx.groups.active and box.var_name in position:
+            i = position[box.var_name]
+            lower[i], upper[i] = max(lower[i], box.lower), min(upper[i], box.upper)
+    return lower, upper
