@@ -90,6 +90,7 @@ class TaskController:
         self._monitors = _MonitorState()
         self.compilations = 0
         self.error: str | None = None
+        self._last_problem: CompiledProblem | None = None
         self.robot_names = list(self.layout.robot)
         self.feature_names = list(self.layout.feature)
         self._robot_slice = slice(0, len(self.robot_names))
@@ -213,6 +214,7 @@ class TaskController:
         before = set(self.ctx.groups.active)
         problem = self.problem()
         problem.evaluate(self.z)
+        self._last_problem = problem
         solution = solve_velocities(problem, self.backend, self.settings.regularization)
         if not solution.result.ok:
             return self._fail(problem, solution)
@@ -259,10 +261,16 @@ class TaskController:
         return Event(name, self.time, monitor.full_name, action, argument)
 
     def outputs(self) -> dict[str, object]:
-        """The output expressions' current values (from the last evaluation)."""
+        """The output expressions' values at the current state."""
         problem = self.problem()
         problem.evaluate(self.z)
         return output_values(self.ctx.outputs, problem.output_values)
+
+    def last_outputs(self) -> dict[str, object]:
+        """The output values of the state the last tick started from."""
+        if self._last_problem is None:
+            return self.outputs()
+        return output_values(self.ctx.outputs, self._last_problem.output_values)
 
     @property
     def finished(self) -> bool:

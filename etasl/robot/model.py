@@ -205,11 +205,16 @@ def _mimic_joints(root: ET.Element) -> dict[str, Mimic]:
     return found
 
 
-def _kind_and_axis(joint: pin.JointModel) -> tuple[str, tuple[float, float, float]] | None:
-    """("revolute" | "continuous" | "prismatic", unit axis), or None for an unsupported joint model."""
+def _kind_and_axis(model: pin.Model, i: int) -> tuple[str, tuple[float, float, float]] | None:
+    """("revolute" | "continuous" | "prismatic", unit axis) of joint i, or None for an unsupported joint."""
+    joint = model.joints[i]
     short = joint.shortname()
     if short in _UNALIGNED:
-        axis = np.asarray(joint.extract().axis, dtype=float)
+        # the motion subspace S = (v, w) of a 1-dof joint is its axis: w for rotations, v for translations
+        data = joint.createData()
+        joint.calc(data, pin.neutral(model))
+        s = np.asarray(data.S, dtype=float).reshape(6)
+        axis = s[:3] if _UNALIGNED[short] == "prismatic" else s[3:]
         return _UNALIGNED[short], tuple(float(a) for a in axis / np.linalg.norm(axis))
     body = short.removeprefix("JointModel")
     if len(body) >= 2 and body[-1] in _AXES and body[:-1] in _KINDS:
@@ -219,7 +224,7 @@ def _kind_and_axis(joint: pin.JointModel) -> tuple[str, tuple[float, float, floa
 
 def _refuse_unsupported(model: pin.Model, what: str) -> None:
     for i in range(1, model.njoints):
-        if _kind_and_axis(model.joints[i]) is None:
+        if _kind_and_axis(model, i) is None:
             raise SpecError(
                 f"{what}: joint '{model.names[i]}' is a {model.joints[i].shortname()} (floating, planar or "
                 "another multi-dof joint); only revolute, continuous, prismatic and fixed joints are supported"
@@ -235,7 +240,7 @@ def _lock(model: pin.Model, locked: Mapping[str, float], what: str) -> pin.Model
             close = difflib.get_close_matches(name, list(model.names)[1:], n=5, cutoff=0.5)
             raise SpecError(f"{what}: cannot lock unknown joint '{name}'; close matches: {', '.join(close) or 'none'}")
         i = model.getJointId(name)
-        kind, _ = _kind_and_axis(model.joints[i])
+        kind, _ = _kind_and_axis(model, i)
         k = model.joints[i].idx_q
         if kind == "continuous":
             q_ref[k : k + 2] = (math.cos(value), math.sin(value))
@@ -251,7 +256,7 @@ def _finite_or_inf(value: float, sign: float) -> float:
 
 def _joint_info(model: pin.Model, i: int, mimic: Mimic | None) -> JointInfo:
     joint = model.joints[i]
-    kind, axis = _kind_and_axis(joint)
+    kind, axis = _kind_and_axis(model, i)
     iq, iv = joint.idx_q, joint.idx_v
     if kind == "continuous":  # Pinocchio's bounds of (cos, sin) are not angle limits
         lower, upper = -math.inf, math.inf

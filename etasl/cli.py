@@ -1,0 +1,56 @@
+"""The ``etasl`` command."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .errors import EtaslError
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from .controller import ControllerSettings
+    from .sim import print_progress, simulate
+    from .specfile import load_spec_files, parse_settings
+
+    ctx = load_spec_files(args.spec, parse_settings(args.set))
+    settings = ControllerSettings(backend=args.backend, regularization=args.regularization)
+    show_progress = sys.stderr.isatty() and args.duration / args.dt > 2000
+    trace = simulate(ctx, args.duration, args.dt, settings, progress=print_progress if show_progress else None)
+    if args.out:
+        trace.write_csv(args.out)
+    fired = [e for e in trace.events if e]
+    print(f"simulated {len(trace.rows)} ticks of {args.dt} s ({trace.rows[-1][0] if trace.rows else 0:.3f} s); "
+          f"{len(fired)} tick(s) with events" + (f"; trace in {args.out}" if args.out else ""))
+    if trace.error:
+        print(f"error: {trace.error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="etasl", description="eTaSL task specifications and controller")
+    commands = parser.add_subparsers(dest="command", required=True)
+    sim = commands.add_parser("simulate", help="run a spec on the simulated robot and write a trace")
+    sim.add_argument("spec", nargs="+", help="spec files (.py with def spec(ctx), .lua, or a .json document), in order")
+    sim.add_argument("--duration", type=float, default=10.0, help="seconds to simulate (default 10)")
+    sim.add_argument("--dt", type=float, default=0.01, help="sample time in seconds (default 0.01)")
+    sim.add_argument("--out", help="write the trace as CSV to this file")
+    sim.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a parameter for the spec")
+    sim.add_argument("--backend", default="daqp", help="QP backend: daqp or piqp (default daqp)")
+    sim.add_argument("--regularization", type=float, default=1e-4, help="the regularization mu (default 1e-4)")
+    sim.set_defaults(run=_simulate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except EtaslError as error:
+        print(f"etasl: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

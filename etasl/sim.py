@@ -1,0 +1,95 @@
+"""The simulated robot (the embedded default driver) and the simulation loop that writes a trace."""
+
+from __future__ import annotations
+
+import csv
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .context import Context
+from .controller import ControllerSettings, InitializationResult, TaskController, TickResult
+from .errors import SpecError
+
+
+@dataclass
+class SimulatedRobot:
+    """A perfect velocity-controlled robot: q(t + dt) = q(t) + qdot dt."""
+
+    q: np.ndarray
+
+    def step(self, qdot: np.ndarray, dt: float) -> np.ndarray:
+        self.q = self.q + qdot * dt
+        return self.q
+
+
+@dataclass
+class Trace:
+    """One row per tick: time, robot and feature variables, scalar outputs, the events of that tick."""
+
+    columns: list[str]
+    rows: list[list[float]] = field(default_factory=list)
+    events: list[str] = field(default_factory=list)
+    error: str | None = None
+    initialization: InitializationResult | None = None
+
+    def column(self, name: str) -> np.ndarray:
+        return np.array([row[self.columns.index(name)] for row in self.rows])
+
+    def write_csv(self, path: str | Path) -> None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(self.columns + ["events"])
+            for row, events in zip(self.rows, self.events):
+                writer.writerow([repr(float(v)) for v in row] + [events])
+
+
+def scalar_outputs(ctx: Context) -> list[str]:
+    return [name for name, e in ctx.outputs.items() if e.TYPE == "Double"]
+
+
+def simulate(ctx: Context, duration: float, dt: float, settings: ControllerSettings | None = None,
+             progress: Callable[[float], None] | None = None,
+             on_tick: Callable[[TaskController, TickResult], None] | None = None) -> Trace:
+    """Runs a context on the simulated robot for ``duration`` seconds (or until it finishes or fails)."""
+    if not (math.isfinite(dt) and dt > 0 and math.isfinite(duration) and duration >= 0):
+        raise SpecError(f"simulate: need dt > 0 and duration >= 0, got dt = {dt}, duration = {duration}")
+    controller = TaskController(ctx, settings)
+    robot = SimulatedRobot(controller.joint_positions)
+    outputs = scalar_outputs(ctx)
+    trace = Trace(["time"] + controller.robot_names + controller.feature_names + outputs)
+    trace.initialization = controller.initialize()
+    steps = int(round(duration / dt))
+    for k in range(steps + 1):
+        state = [controller.time] + list(robot.q) + [controller.value_of(n) for n in controller.feature_names]
+        result = controller.tick(dt)
+        values = controller.last_outputs() if outputs else {}
+        trace.rows.append(state + [values[n] for n in outputs])
+        trace.events.append(" ".join(e.name for e in result.events))
+        if on_tick:
+            on_tick(controller, result)
+        if not result.ok:
+            trace.error = result.message
+            break
+        controller.set_joint_positions(robot.step(result.joint_velocities, dt))
+        if progress and k % max(1, steps // 100) == 0:
+            progress(k / max(steps, 1))
+        if controller.finished:
+            break
+    return trace
+
+
+def print_progress(fraction: float) -> None:
+    """A one-line progress bar on stderr."""
+    width = 40
+    filled = int(width * fraction)
+    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {100 * fraction:5.1f}%")
+    if fraction >= 1.0:
+        sys.stderr.write("\n")
+    sys.stderr.flush()

@@ -1,0 +1,70 @@
+"""Loading task specifications from files into one Context (in order, as the original's drivers do).
+
+``.py``: a Python file defining ``def spec(ctx)`` or ``def spec(ctx, params)`` (local, trusted files only);
+``.json``: a serialized spec document (data only).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import inspect
+from pathlib import Path
+from typing import Mapping
+
+from .context import Context
+from .errors import SpecError
+
+
+def parse_settings(pairs: list[str]) -> dict[str, object]:
+    """``name=value`` strings; numbers become floats, everything else stays a string."""
+    params: dict[str, object] = {}
+    for pair in pairs:
+        name, sep, value = pair.partition("=")
+        if not sep or not name.strip():
+            raise SpecError(f"--set {pair!r}: expected name=value")
+        try:
+            params[name.strip()] = float(value)
+        except ValueError:
+            params[name.strip()] = value
+    return params
+
+
+def load_python_spec(path: Path, ctx: Context, params: Mapping[str, object]) -> None:
+    module_spec = importlib.util.spec_from_file_location(f"etasl_spec_{path.stem}", path)
+    if module_spec is None or module_spec.loader is None:
+        raise SpecError(f"{path}: cannot be loaded as a Python file")
+    module = importlib.util.module_from_spec(module_spec)
+    module_spec.loader.exec_module(module)
+    function = getattr(module, "spec", None)
+    if not callable(function):
+        raise SpecError(f"{path}: a Python spec must define a function spec(ctx) or spec(ctx, params)")
+    if len(inspect.signature(function).parameters) >= 2:
+        function(ctx, dict(params))
+    else:
+        function(ctx)
+
+
+def load_spec_files(paths: list[str | Path], params: Mapping[str, object] | None = None,
+                    ctx: Context | None = None) -> Context:
+    """Loads each file in order into one context."""
+    ctx = ctx or Context()
+    params = params or {}
+    for raw in paths:
+        path = Path(raw)
+        if not path.is_file():
+            raise SpecError(f"{path}: no such spec file")
+        if path.suffix == ".py":
+            load_python_spec(path, ctx, params)
+        elif path.suffix == ".json":
+            if len(paths) != 1:
+                raise SpecError(f"{path}: a spec document is a whole context; load it alone")
+            from .document import loads
+
+            return loads(path.read_bytes())
+        elif path.suffix == ".lua":
+            from .lua import load_lua_files
+
+            return load_lua_files(paths, params, ctx)
+        else:
+            raise SpecError(f"{path}: unknown spec file type {path.suffix!r}; expected .py, .lua or .json")
+    return ctx
