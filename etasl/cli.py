@@ -38,7 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", help="write the trace as CSV to this file")
     sim.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a parameter for the spec")
     sim.add_argument("--backend", default="daqp", help="QP backend: daqp or piqp (default daqp)")
-    sim.add_argument("--regularization", type=float, default=1e-4, help="the regularization mu (default 1e-4)")
+    sim.add_argument("--regularization", type=float, default=None,
+                     help="the regularization mu (default: the spec's solver property, else 1e-4)")
     sim.set_defaults(run=_simulate)
     return parser
 

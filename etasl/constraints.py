@@ -181,9 +181,10 @@ def _controllers(fields: Mapping[str, Any], where: str) -> tuple[Controller, Con
             raise SpecError(f"{where}: unknown field '{key}'; valid fields: {valid} (a controller parameter may end in _lower or _upper)")
 
     def side(kind, suffix: str) -> Controller:
-        chosen = {k: params[f"{k}{suffix}"] if f"{k}{suffix}" in params else params[k]
+        labels = {k: f"{k}{suffix}" if f"{k}{suffix}" in params else k
                   for k in kind.defaults if f"{k}{suffix}" in params or k in params}
-        return Controller(kind.name, kind.parameters(chosen, where))
+        chosen = {k: params[label] for k, label in labels.items()}
+        return Controller(kind.name, kind.parameters(chosen, where, labels))
 
     return side(low_kind, "_lower"), side(high_kind, "_upper")
 

@@ -103,6 +103,7 @@ class Context:
         self.defaultK, self.defaultweight, self.defaultpriority = 4.0, 1.0, 2
         self.defaultname, self.defaultname_counter = "no_name", 1
         self._counters: dict[str, int] = {}
+        self.solver_properties: dict[str, float] = {}
         self.time = self.variable("time", vartype="time", initial=0.0, weight=1.0)
 
     # --- variables ---------------------------------------------------------------------------
@@ -117,9 +118,13 @@ class Context:
             raise SpecError(f"{where}: field vartype = {vartype!r}; valid: {', '.join(VARIABLE_TYPES[:2] + VARIABLE_TYPES[3:])}")
         initial = _finite(initial, "initial", where)
         if isinstance(weight, (int, float)) and not isinstance(weight, bool):
-            weight = Double(_finite(weight, "weight", where))
+            if _finite(weight, "weight", where) < 0:
+                raise SpecError(f"{where}: field weight = {weight} must be >= 0")
+            weight = Double(float(weight))
         elif not isinstance(weight, Double):
             raise SpecError(f"{where}: field weight must be a number or a Double expression, got {type_name(weight)}")
+        else:
+            self._check_variables_known(weight, f"{where}: field weight")
         expr = Double(ca.SX.sym(name))
         self.variables[name] = Variable(name, vartype, initial, weight, expr)
         return expr
@@ -157,14 +162,30 @@ class Context:
         controller_lower, controller_upper.
         """
         fields = {k: v for k, v in fields.items() if v is not None and k != "context"}
-        name = fields.pop("name", None) or self._default_name()
+        name = fields.pop("name", None)
+        if name is None:
+            name = self._default_name()
+        elif not isinstance(name, str) or not name:
+            raise SpecError(f"Constraint: field name = {name!r} must be a non-empty string")
         full = f"{self.groups.current}.{name}"
         if full in self.constraint_names:
             raise SpecError(f"Constraint '{name}': a constraint with this name exists already in group {self.groups.current}")
         defaults = {"weight": self.defaultweight, "priority": self.defaultpriority}
         request = cons.check_request(fields, name, self.groups.current, defaults)
-        self._check_variables_known(request.model, f"Constraint '{name}'")
-        self.rows.extend(cons.expand(request))
+        where = f"Constraint '{name}'"
+        rows = cons.expand(request)
+        for row in rows:  # the rows' models and measurements include the targets
+            self._check_variables_known(row.model, where)
+            self._check_variables_known(row.meas, f"{where}: field meas")
+        self._check_variables_known(request.weight, f"{where}: field weight")
+        for controller in (request.controller_lower, request.controller_upper):
+            for key, value in controller.params.items():
+                self._check_variables_known(value, f"{where}: field {key}")
+        taken = {r.full_name for r in self.rows} | self.constraint_names
+        clash = [r.full_name for r in rows if r.full_name in taken]
+        if clash:
+            raise SpecError(f"{where}: its row {clash[0]} has the name of an existing constraint row")
+        self.rows.extend(rows)
         self.constraint_names.add(full)
         return full
 
@@ -201,7 +222,8 @@ class Context:
         name = name or self._counted("velocityconstraint_")
         if not isinstance(expr, Double):
             raise SpecError(f"VelocityConstraint '{name}': field expr must be a Double expression, got {type_name(expr)}")
-        moving = expr - constant(float(target_velocity)) * self.time
+        target_velocity = _finite(target_velocity, "target_velocity", f"VelocityConstraint '{name}'")
+        moving = expr - constant(target_velocity) * self.time
         return self.constraint(name=name, expr=moving, K=0.0, weight=weight, priority=priority)
 
     # --- monitors ----------------------------------------------------------------------------
@@ -218,6 +240,8 @@ class Context:
             raise SpecError(f"{where}: field actionname must be a non-empty string")
         low = -math.inf if lower is None else _bound(lower, "lower", where)
         high = math.inf if upper is None else _bound(upper, "upper", where)
+        if low > high:
+            raise SpecError(f"{where}: lower = {low} is greater than upper = {high}")
         full = f"{self.groups.current}.{name}"
         if any(m.full_name == full for m in self.monitors):
             raise SpecError(f"{where}: a monitor with this name exists already in group {self.groups.current}")
@@ -313,6 +337,14 @@ class Context:
             self.start_times[group] = Double(ca.SX.sym(f"start_time:{group}"))
             self.start_time_values.setdefault(group, 0.0)
         return self.start_times[group]
+
+    # --- solver properties -------------------------------------------------------------------
+    def set_solver_property(self, name: str, value: float) -> None:
+        """setSolverProperty: a numeric setting for the controller, e.g. "regularization"."""
+        self.solver_properties[str(name)] = _finite(value, name, "setSolverProperty")
+
+    def get_solver_property(self, name: str, default: float = 0.0) -> float:
+        return self.solver_properties.get(name, default)
 
     # --- finishing ---------------------------------------------------------------------------
     def set_finish_status(self) -> None:

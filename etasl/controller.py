@@ -23,6 +23,7 @@ from .solver.qp import make_backend
 from .solver.velocity_qp import solve_velocities
 
 ERROR_EVENT = "e_error"
+DEFAULT_REGULARIZATION = 1e-4  # the original's default
 
 
 @dataclass(frozen=True)
@@ -30,7 +31,7 @@ class ControllerSettings:
     """Solver settings; the defaults are the original's (regularization 1e-4, initialization 3 s at 10 ms)."""
 
     backend: str = "daqp"
-    regularization: float = 1e-4
+    regularization: float | None = None  # None: the context's solver property "regularization", else 1e-4
     init_duration: float = 3.0
     init_sample_time: float = 0.01
     init_convergence: float = 1e-4
@@ -38,6 +39,8 @@ class ControllerSettings:
     def __post_init__(self) -> None:
         for name in ("regularization", "init_duration", "init_sample_time", "init_convergence"):
             value = getattr(self, name)
+            if value is None:
+                continue
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise SpecError(f"controller setting {name} = {value!r} must be a finite number > 0")
 
@@ -81,6 +84,7 @@ class TaskController:
     def __init__(self, ctx: Context, settings: ControllerSettings | None = None):
         self.ctx = ctx
         self.settings = settings or ControllerSettings()
+        self.mu = self.settings.regularization or ctx.get_solver_property("regularization", DEFAULT_REGULARIZATION)
         self.backend = make_backend(self.settings.backend)
         self._initial_aux = [a for a in self._context_aux() if a.kind == "initial"]
         self.layout: StateLayout = build_layout(ctx, self._initial_aux)
@@ -190,7 +194,7 @@ class TaskController:
         change, steps = math.inf, int(round(s.init_duration / s.init_sample_time))
         for iteration in range(1, steps + 1):
             problem.evaluate(self.z)
-            solution = solve_velocities(problem, self.backend, s.regularization)
+            solution = solve_velocities(problem, self.backend, self.mu)
             if not solution.result.ok:
                 raise ControllerError(f"feature initialization: the QP failed: {solution.result.message}")
             self.z[index] += solution.velocities * s.init_sample_time
@@ -215,7 +219,7 @@ class TaskController:
         problem = self.problem()
         problem.evaluate(self.z)
         self._last_problem = problem
-        solution = solve_velocities(problem, self.backend, self.settings.regularization)
+        solution = solve_velocities(problem, self.backend, self.mu)
         if not solution.result.ok:
             return self._fail(problem, solution)
         events = self._check_monitors(problem)

@@ -22,11 +22,13 @@ class ControllerKind:
     name: str
     defaults: Mapping[str, float]
 
-    def parameters(self, given: Mapping[str, object], where: str) -> dict[str, Double]:
+    def parameters(self, given: Mapping[str, object], where: str,
+                   labels: Mapping[str, str] | None = None) -> dict[str, Double]:
+        """``labels`` gives the field name a parameter came from (e.g. K_lower), for the error messages."""
         params = {}
         for key, default in self.defaults.items():
             value = given.get(key, default)
-            params[key] = _checked_parameter(value, key, where)
+            params[key] = _checked_parameter(value, (labels or {}).get(key, key), where)
         return params
 
 
@@ -34,8 +36,8 @@ def _checked_parameter(value: object, key: str, where: str) -> Double:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         if value != value or abs(value) == float("inf"):
             raise SpecError(f"{where}: field {key} = {value} must be a finite number")
-        if key == "K" and value < 0:
-            raise SpecError(f"{where}: field K = {value}: the control constant should be >= 0")
+        if key.removesuffix("_lower").removesuffix("_upper") == "K" and value < 0:
+            raise SpecError(f"{where}: field {key} = {value}: the control constant should be >= 0")
     try:
         return as_double(value, f"{where}: field {key}")
     except SpecError:

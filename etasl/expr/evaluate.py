@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import SpecError
-from .types import Aux, Double, Expr, Frame, Rotation, Twist, Vector
+from .types import Aux, Double, Expr, Frame, Quaternion, Rotation, Twist, Vector
 
 
 def expand_aux(sx: ca.SX, aux: tuple[Aux, ...], frozen: Mapping[str, np.ndarray] | None = None) -> ca.SX:
@@ -23,7 +23,7 @@ def expand_aux(sx: ca.SX, aux: tuple[Aux, ...], frozen: Mapping[str, np.ndarray]
     for a in reversed(aux):
         name = a.symbol.name() if a.symbol.numel() == 1 else a.symbol[0].name()
         replacement = ca.SX(frozen[name]) if frozen and name in frozen else a.definition.sx
-        sx = ca.substitute(sx, ca.vec(a.symbol), ca.vec(replacement))
+        sx = ca.substitute(sx, ca.vec(a.symbol), ca.vec(ca.densify(replacement)))
     return sx
 
 
@@ -104,10 +104,10 @@ def jacobian(e: Expr, variables: Iterable[Double], values: Mapping) -> np.ndarra
     symbols = _symbols_of(variables)
     derivative_sx = expand_aux(tangent_jacobian(e.sx, type(e), symbols), e.aux)
     rows = derivative_sx.shape[0]
-    holder = Twist if rows == 6 else Vector if rows == 3 else Double
+    holder = {6: Twist, 4: Quaternion, 3: Vector, 1: Double}[rows]
     result = np.zeros((rows, len(variables)))
     for k in range(len(variables)):
-        column = evaluate(holder(derivative_sx[:, k]), values) if rows in (1, 3, 6) else None
+        column = evaluate(holder(derivative_sx[:, k]), values)
         result[:, k] = column
     return result
 

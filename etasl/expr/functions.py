@@ -110,7 +110,9 @@ def frame(*parts: Expr) -> Frame:
     if len(parts) == 1:
         return Frame(parts[0])
     if len(parts) != 2:
-        raise ExpressionTypeError(f"frame() takes (R, p), (R) or (p); got {len(parts)} arguments")
+        raise ExpressionTypeError(
+            f"frame() takes (R, p), (R) or (p); got {len(parts)} arguments: {', '.join(type_name(p) for p in parts)}"
+        )
     r = expect(parts[0], Rotation, "frame() rotation")
     p = expect(parts[1], Vector, "frame() origin")
     return wrap(Frame, ca.horzcat(r.sx, p.sx), r, p)
@@ -448,5 +450,7 @@ def toQuat(r: Rotation) -> Quaternion:
     r = expect(r, Rotation, "toQuat() argument")
     rv = getRotVec(r).sx
     angle = ca.norm_2(rv)
-    half_sinc = ca.if_else(angle > 1e-8, ca.sin(angle / 2) / ca.if_else(angle > 1e-8, angle, 1.0), 0.5 - angle**2 / 48)
-    return wrap(Quaternion, ca.vertcat(ca.cos(angle / 2), rv * half_sinc), r)
+    angle2 = ca.dot(rv, rv)  # smooth at the identity, where the derivative of the norm is not
+    half_sinc = ca.if_else(angle > 1e-8, ca.sin(angle / 2) / ca.if_else(angle > 1e-8, angle, 1.0), 0.5 - angle2 / 48)
+    half_cos = ca.if_else(angle > 1e-8, ca.cos(angle / 2), 1 - angle2 / 8)
+    return wrap(Quaternion, ca.vertcat(half_cos, rv * half_sinc), r)
