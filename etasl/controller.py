@@ -19,6 +19,7 @@ from .expr.types import Aux, Expr
 from .groups import ROOT
 from .solver.formulation import CompiledProblem, all_aux, compile_problem
 from .solver.layout import StateLayout, build_layout, initial_state
+from .solver.native import build_in_background
 from .solver.qp import make_backend
 from .solver.velocity_qp import solve_velocities
 
@@ -35,6 +36,7 @@ class ControllerSettings:
     init_duration: float = 3.0
     init_sample_time: float = 0.01
     init_convergence: float = 1e-4
+    native: bool = False  # build generated C code for each active set in the background
 
     def __post_init__(self) -> None:
         for name in ("regularization", "init_duration", "init_sample_time", "init_convergence"):
@@ -91,6 +93,9 @@ class TaskController:
         self.z = initial_state(ctx, self.layout)
         self._frozen: set[int] = set()
         self._problems: dict[frozenset[str], CompiledProblem] = {}
+        self._routes: dict[int, tuple[np.ndarray, ...]] = {}
+        self.native_threads: list = []
+        self.native_errors: list[str] = []
         self._monitors = _MonitorState()
         self.compilations = 0
         self.error: str | None = None
@@ -163,10 +168,29 @@ class TaskController:
             rows, monitors = self._active()
             columns = set(self.robot_names) | set(self.feature_names)
             problem = compile_problem(self.ctx, self.layout, rows, monitors, list(self.ctx.outputs.values()), columns)
+            self._routes[id(problem)] = self._velocity_routes(problem)
             self._problems[key] = problem
+            if self.settings.native:
+                self._build_native(problem)
             self.compilations += 1
         self._freeze_initial_values()
         return problem
+
+    def _build_native(self, problem: CompiledProblem) -> None:
+        def done(function, error) -> None:
+            if function is not None:
+                problem.offer_native(function)
+            else:
+                self.native_errors.append(error)
+
+        self.native_threads.append(build_in_background(problem.function, done))
+
+    def _velocity_routes(self, problem: CompiledProblem) -> tuple[np.ndarray, ...]:
+        """Index arrays sending each solution entry to the robot velocities or the feature states."""
+        positions = np.array([self.layout.index[c] for c in problem.columns], dtype=int)
+        robot = positions < len(self.robot_names)
+        columns = np.arange(len(problem.columns))
+        return columns[robot], positions[robot], columns[~robot], positions[~robot]
 
     def _freeze_initial_values(self) -> None:
         """initial_value nodes take the value of their definition at their first evaluation."""
@@ -226,13 +250,10 @@ class TaskController:
         started = set(self.ctx.groups.active) - before
         if started:
             self.reset_monitors(started)
+        robot_columns, robot_positions, feature_columns, feature_positions = self._routes[id(problem)]
         qdot = np.zeros(len(self.robot_names))
-        for k, name in enumerate(problem.columns):
-            i = self.layout.index[name]
-            if i < len(self.robot_names):
-                qdot[i] = solution.velocities[k]
-            else:
-                self.z[i] += solution.velocities[k] * dt
+        qdot[robot_positions] = solution.velocities[robot_columns]
+        self.z[feature_positions] += solution.velocities[feature_columns] * dt
         self.z[self._time_index] += dt
         return TickResult(qdot, tuple(events))
 

@@ -10,23 +10,29 @@ whitelist (``NODE_TYPES``) and the arguments are indices of earlier nodes:
     ["mul", 0, 1]           an operation on earlier nodes (unary or binary, see ``NODE_TYPES``)
 
 An expression is a reference ``{"type": "Vector", "nodes": [4, 7, 9]}``: one node per element,
-column-major. A small example (one robot joint q, one constraint q = 0.5)::
+column-major. The document of one robot joint q with one constraint q = 0.5 (abridged: the
+empty sections and the defaults are left out)::
 
     {"format": "etasl-spec", "version": 1,
      "graph": {"symbols": [["variable", "time"], ["variable", "q"]],
                "nodes": [["const", 1.0], ["symbol", 1], ["const", 4.0]]},
-     "variables": [{"name": "time", "vartype": "time", "initial": 0.0,
-                    "weight": {"type": "Double", "nodes": [0]}},
-                   {"name": "q", "vartype": "robot", "initial": 0.0,
-                    "weight": {"type": "Double", "nodes": [0]}}],
-     "constraints": [{"name": "c", "group": "global", "source": "c", "priority": 2,
-                      "model": {"type": "Double", "nodes": [1]}, "meas": {"type": "Double", "nodes": [1]},
-                      "weight": {"type": "Double", "nodes": [0]},
-                      "target_lower": 0.5, "target_upper": 0.5,
-                      "controller_lower": {"kind": "proportional",
-                                           "params": {"K": {"type": "Double", "nodes": [2]}}},
-                      "controller_upper": {...}}],
-     "auxiliaries": [], "inputs": [], "outputs": [], "monitors": [], "boxes": [], ...}
+     "variables": [
+       {"name": "time", "vartype": "time", "initial": 0.0, "weight": {"type": "Double", "nodes": [0]}},
+       {"name": "q", "vartype": "robot", "initial": 0.0, "weight": {"type": "Double", "nodes": [0]}}],
+     "constraints": [
+       {"name": "c", "group": "global", "source": "c", "priority": 2,
+        "model": {"type": "Double", "nodes": [1]}, "meas": {"type": "Double", "nodes": [1]},
+        "weight": {"type": "Double", "nodes": [0]}, "target_lower": 0.5, "target_upper": 0.5,
+        "controller_lower": {"kind": "proportional", "params": {"K": {"type": "Double", "nodes": [2]}}},
+        "controller_upper": {"kind": "proportional", "params": {"K": {"type": "Double", "nodes": [2]}}}}],
+     "constraint_names": ["global.c"],
+     "groups": {"known": ["global"], "active": ["global"]},
+     "start_times": [], "start_time_values": [["global", 0.0]], ...}
+
+Sections: ``variables``, ``inputs`` (name, type, default values column-major), ``groups`` (known,
+active), ``start_times`` (groups whose start time is used), ``start_time_values``, ``auxiliaries``
+(kind "constant" or "initial", definition), ``constraints`` (scalar rows), ``constraint_names``,
+``boxes``, ``monitors``, ``outputs``, ``defaults``, ``counters``.
 
 The document is canonical: it depends only on the context's content and declaration order, so the
 same spec written in Lua or in Python, or built twice in one process, gives the same text.
@@ -50,7 +56,7 @@ import casadi as ca
 import numpy as np
 
 from .constraints import ScalarConstraint
-from .context import INPUT_TYPES, VARIABLE_TYPES, BoxConstraint, Context, Monitor
+from .context import INPUT_TYPES, VARIABLE_TYPES, BoxConstraint, Context, Monitor, Variable
 from .controllers import CONTROLLERS, Controller
 from .errors import SerializationError, SpecError
 from .expr.types import EXPRESSION_TYPES, Aux, Double, Expr
@@ -281,7 +287,7 @@ class _DocumentWriter:
             raise SerializationError(f"auxiliary node {aux.symbol.name()!r} has an unknown kind {aux.kind!r}")
         return kind
 
-    def _variable(self, v) -> dict[str, Any]:
+    def _variable(self, v: Variable) -> dict[str, Any]:
         return {"name": v.name, "vartype": v.vartype, "initial": _encode_number(v.initial),
                 "weight": self.ref(v.weight)}
 
@@ -402,7 +408,8 @@ def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
 
 
 def _refuse_constant(token: str) -> None:
-    raise SerializationError(f"the document uses the non-standard JSON value {token}; write \"inf\", \"-inf\" or \"nan\"")
+    raise SerializationError(
+        f"the document uses the non-standard JSON value {token}; write \"inf\", \"-inf\" or \"nan\"")
 
 
 def _parse_json(text: Any, max_bytes: int) -> Any:
@@ -472,6 +479,18 @@ def _unique(name: str, seen: set[str], path: str, what: str) -> None:
     seen.add(name)
 
 
+def _check_format(doc: Any) -> dict[str, Any]:
+    """The document as an object, once its format tag and version are the ones this reader knows."""
+    if not isinstance(doc, dict):
+        raise SerializationError(f"the document: expected an object, got {_json_type(doc)}")
+    if doc.get("format") != FORMAT:
+        raise SerializationError(f"format: expected {FORMAT!r}, got {_json_type(doc.get('format'))}")
+    version = doc.get("version")
+    if type(version) is not int or version != VERSION:
+        raise SerializationError(f"version: this reader knows version {VERSION}, got {_json_type(version)}")
+    return doc
+
+
 class _Graph:
     """The replayed node list: one CasADi SX per node, and the auxiliaries each node uses directly."""
 
@@ -482,6 +501,7 @@ class _Graph:
         self.values: list[ca.SX] = []
         self.uses: list[frozenset[int]] = []
         self._constants: set[int] = set()
+        self._total = len(nodes)
         for index, node in enumerate(nodes):
             self._replay(index, node, symbols, symbol_aux)
 
@@ -532,8 +552,9 @@ class _Graph:
         result = []
         for position, argument in enumerate(arguments, start=1):
             a = _integer(argument, f"{path}[{position}]")
-            if a < 0:
-                raise SerializationError(f"{path}: argument {position} = {a} is out of range")
+            if not 0 <= a < self._total:
+                raise SerializationError(
+                    f"{path}: argument {position} = {a} is out of range (the graph has {self._total} nodes)")
             if a >= index:
                 raise SerializationError(
                     f"{path}: argument {position} = {a} refers forward; a node may only use nodes before it")
@@ -545,7 +566,7 @@ class _DocumentReader:
     """Checks a document field by field while building the Context it describes."""
 
     def __init__(self, doc: Any, max_nodes: int):
-        self.doc = _fields(doc, "", _TOP_LEVEL)
+        self.doc = _fields(_check_format(doc), "", _TOP_LEVEL)
         self.max_nodes = max_nodes
         self.ctx = Context()
         self.graph: _Graph | None = None
@@ -556,10 +577,6 @@ class _DocumentReader:
 
     def context(self) -> Context:
         doc = self.doc
-        if doc["format"] != FORMAT:
-            raise SerializationError(f"format: expected {FORMAT!r}, got {_json_type(doc['format'])}")
-        if type(doc["version"]) is not int or doc["version"] != VERSION:
-            raise SerializationError(f"version: this reader knows version {VERSION}, got {_json_type(doc['version'])}")
         self._defaults(doc["defaults"])
         self._groups(doc["groups"])
         weights = self._variables(doc["variables"])
@@ -594,7 +611,8 @@ class _DocumentReader:
             name = _string(name, path)
             parent = name.rpartition(".")[0]
             if (not known and name != ROOT) or (known and parent not in known):
-                raise SerializationError(f"{path}: {name!r} must be {ROOT!r} (first) or a subgroup of a group before it")
+                raise SerializationError(
+                    f"{path}: {name!r} must be {ROOT!r} (first) or a subgroup of a group before it")
             _unique(name, set(known), path, "group")
             known.append(name)
         if not known:
@@ -620,7 +638,8 @@ class _DocumentReader:
             name, vartype = _string(v["name"], f"{path}.name"), _string(v["vartype"], f"{path}.vartype")
             initial = _decode_number(v["initial"], f"{path}.initial")
             if vartype not in VARIABLE_TYPES:
-                raise SerializationError(f"{path}.vartype: unknown vartype {vartype!r}; valid: {', '.join(VARIABLE_TYPES)}")
+                raise SerializationError(
+                    f"{path}.vartype: unknown vartype {vartype!r}; valid: {', '.join(VARIABLE_TYPES)}")
             if index == 0:
                 if (name, vartype) != ("time", "time"):
                     raise SerializationError(f"{path}: the first variable must be 'time' of vartype 'time'")
@@ -650,7 +669,8 @@ class _DocumentReader:
             channel = self.ctx.inputs[name]
             default = [_decode_number(x, p) for p, x in _items(c["default"], f"{path}.default")]
             if len(default) != channel.default.size:
-                raise SerializationError(f"{path}.default: a {kind} needs {channel.default.size} numbers, got {len(default)}")
+                raise SerializationError(
+                    f"{path}.default: a {kind} needs {channel.default.size} numbers, got {len(default)}")
             self.ctx.inputs[name] = dataclasses.replace(channel, default=np.array(default, dtype=float))
 
     def _start_times(self, groups: Any, values: Any) -> None:

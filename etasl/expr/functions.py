@@ -234,7 +234,7 @@ def cached(*args: Any) -> Expr:
 def make_constant(e: Any) -> Expr:
     """The value of e, but with no derivatives (it counts as constant when differentiating)."""
     e = as_double(e) if not isinstance(e, Expr) else e
-    aux = Aux.create("c", e)
+    aux = Aux.create("constant", e)
     return type(e)(aux.symbol, aux=merge_aux(e.aux, (aux,)))
 
 
@@ -242,7 +242,7 @@ def initial_value(time: Any, e: Any) -> Expr:
     """The value of e at its first evaluation, frozen from then on (no derivatives)."""
     as_double(time, "initial_value() time")
     e = as_double(e) if not isinstance(e, Expr) else e
-    aux = Aux.create("i", e)
+    aux = Aux.create("initial", e)
     return type(e)(aux.symbol, aux=merge_aux(e.aux, (aux,)))
 
 

@@ -41,31 +41,45 @@ class RowBlock:
 class CompiledProblem:
     """QP data for one active set: call :meth:`evaluate` with z, then read the views.
 
-    Views (numpy arrays sharing one output buffer, refreshed by each evaluate):
-    ``var_weight`` (n), ``A_hard`` (mh x n), ``lower_hard``/``upper_hard`` (mh), ``J_eq`` (me x n),
-    ``b_eq``/``w_eq`` (me), ``J_ineq`` (mi x n), ``lower_ineq``/``upper_ineq``/``w_ineq`` (mi),
-    ``monitor_values``, ``output_values``.
+    The QP variables are x = (column velocities (n), soft-inequality slacks (mi)). Views (numpy
+    arrays sharing one output buffer, refreshed by each evaluate):
+    ``var_weight`` (n), ``A`` ((mh + mi) x (n + mi): hard rows, then soft inequality rows with their
+    slack columns), ``lower``/``upper`` (stacked simple bounds then row bounds, n + mi + mh + mi),
+    ``J_eq`` (me x n), ``b_eq``/``w_eq`` (me), ``w_ineq`` (mi), ``monitor_values``, ``output_values``.
     """
 
     def __init__(self, function: ca.Function, columns: list[str], blocks: dict[str, RowBlock],
-                 box_lower: np.ndarray, box_upper: np.ndarray, monitors: list[Monitor], output_sizes: list[int]):
+                 monitors: list[Monitor], output_sizes: list[int]):
         self.function = function
         self.columns = columns
         self.hard, self.eq, self.ineq = blocks["hard"], blocks["eq"], blocks["ineq"]
-        self.box_lower, self.box_upper = box_lower, box_upper
         self.monitors = monitors
         self.z = np.zeros(function.size1_in(0))
         self.out = np.zeros(function.size1_out(0))
+        self._pending: ca.Function | None = None
+        self.native = False
+        self._bind(function)
+        self._make_views(output_sizes)
+
+    def _bind(self, function: ca.Function) -> None:
         self._buffer, self._call = function.buffer()
         self._buffer.set_arg(0, memoryview(self.z))
         self._buffer.set_res(0, memoryview(self.out))
-        self._make_views(output_sizes)
+
+    def offer_native(self, function: ca.Function) -> None:
+        """Takes a native build of the same function; it is used from the next evaluation on
+        (it may arrive from another thread, so the swap happens in evaluate)."""
+        self._pending = function
+
+    @property
+    def n_variables(self) -> int:
+        return len(self.columns) + self.ineq.size
 
     def _make_views(self, output_sizes: list[int]) -> None:
         n, mh, me, mi = len(self.columns), self.hard.size, self.eq.size, self.ineq.size
-        shapes = [("var_weight", (n,)), ("A_hard", (mh, n)), ("lower_hard", (mh,)), ("upper_hard", (mh,)),
-                  ("J_eq", (me, n)), ("b_eq", (me,)), ("w_eq", (me,)), ("J_ineq", (mi, n)),
-                  ("lower_ineq", (mi,)), ("upper_ineq", (mi,)), ("w_ineq", (mi,)),
+        nx, m = n + mi, mh + mi
+        shapes = [("var_weight", (n,)), ("A", (m, nx)), ("lower", (nx + m,)), ("upper", (nx + m,)),
+                  ("J_eq", (me, n)), ("b_eq", (me,)), ("w_eq", (me,)), ("w_ineq", (mi,)),
                   ("monitor_values", (len(self.monitors),)), ("output_values", (sum(output_sizes),))]
         offset = 0
         for name, shape in shapes:
@@ -74,6 +88,9 @@ class CompiledProblem:
             offset += size
 
     def evaluate(self, z: np.ndarray) -> None:
+        if self._pending is not None:
+            self.function, self._pending, self.native = self._pending, None, True
+            self._bind(self.function)
         self.z[:] = z
         self._call()
 
@@ -134,18 +151,23 @@ def compile_problem(ctx: Context, layout: StateLayout, rows: list[ScalarConstrai
     h_jac, h_low, h_high, _ = stacked("hard")
     e_jac, e_low, _, e_weight = stacked("eq")
     i_jac, i_low, i_high, i_weight = stacked("ineq")
+    mh, mi = len(blocks["hard"]), len(blocks["ineq"])
+    a = ca.vertcat(ca.horzcat(h_jac, ca.SX(mh, mi)), ca.horzcat(i_jac, ca.SX.eye(mi)))
+    box_lower, box_upper = _box_bounds(ctx, columns)
+    no_bound = ca.DM.ones(mi, 1) * ca.inf
+    lower = ca.vertcat(ca.DM(box_lower), -no_bound, h_low, i_low)
+    upper = ca.vertcat(ca.DM(box_upper), no_bound, h_high, i_high)
     monitor_values = ca.vertcat(*(m.expr.sx for m in monitors)) if monitors else ca.SX(0, 1)
     output_values = ca.vertcat(*(ca.vec(o.sx) for o in outputs)) if outputs else ca.SX(0, 1)
-    flat = ca.vertcat(var_weight, ca.vec(h_jac), h_low, h_high, ca.vec(e_jac), e_low, e_weight,
-                      ca.vec(i_jac), i_low, i_high, i_weight, monitor_values, output_values)
+    flat = ca.vertcat(var_weight, ca.vec(a), lower, upper, ca.vec(e_jac), e_low, e_weight, i_weight,
+                      monitor_values, output_values)
 
     constants = tuple(a for a in all_aux(rows, monitors, outputs) if a.kind == "constant")
     flat = expand_aux(ca.densify(flat), constants)
     function = ca.Function("qp_data", [layout.z], [ca.densify(flat)], {"cse": True})
     names = {k: RowBlock(tuple(r.full_name for r in blocks[k])) for k in blocks}
-    box_lower, box_upper = _box_bounds(ctx, columns)
     sizes = [o.sx.numel() for o in outputs]
-    return CompiledProblem(function, columns, names, box_lower, box_upper, monitors, sizes)
+    return CompiledProblem(function, columns, names, monitors, sizes)
 
 
 def all_aux(rows, monitors, outputs) -> tuple[Aux, ...]:

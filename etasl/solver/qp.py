@@ -186,6 +186,16 @@ class QPBackend(abc.ABC):
                                  f"{self.name} returned a non-finite solution")
         return result
 
+    def solve_stacked(self, H: np.ndarray, g: np.ndarray, A: np.ndarray,
+                      lower: np.ndarray, upper: np.ndarray) -> QPResult:
+        """The controller's fast path: bounds already stacked as ``[lb; lbA]`` and ``[ub; ubA]``.
+
+        The caller guarantees float64 arrays of consistent shapes (it built them); finiteness is
+        still checked, and the solution is never NaN.
+        """
+        n = g.shape[0]
+        return self.solve(H, g, A, lower[n:], upper[n:], lower[:n], upper[:n])
+
     @abc.abstractmethod
     def _solve(self, p: _Problem) -> QPResult:
         """Solve a validated problem."""
@@ -226,14 +236,16 @@ class DaqpBackend(QPBackend):
         self._model: daqp.Model | None = None
         # The problem last handed to DAQP; also keeps its arrays alive.
         self._last: _Problem | None = None
+        self._fast_dims: tuple[int, int] | None = None
+        self._fast_equality: np.ndarray | None = None
 
     def _solve(self, p: _Problem) -> QPResult:
         last = self._last
-        if self._model is None or (last.n, last.m) != (p.n, p.m):
+        if self._model is None or last is None or (last.n, last.m) != (p.n, p.m):
             exitflag = self._setup(p)
         else:
             exitflag = self._update(p, last)
-        self._last = p
+        self._last, self._fast_dims = p, None
         if exitflag < 0:
             return self._failure(p.n, QPStatus.FAILED, 0,
                                  f"daqp setup/update exit flag {exitflag}")
@@ -245,6 +257,34 @@ class DaqpBackend(QPBackend):
         text = self._EXIT_TEXT.get(exitflag, "unknown")
         return self._failure(p.n, status, iterations,
                              f"daqp exit flag {exitflag} ({text})")
+
+    def solve_stacked(self, H: np.ndarray, g: np.ndarray, A: np.ndarray,
+                      lower: np.ndarray, upper: np.ndarray) -> QPResult:
+        n, m = g.shape[0], A.shape[0]
+        if not np.isfinite(H.sum() + g.sum() + A.sum()) or np.isnan(np.minimum(lower, upper)).any():
+            return self._failure(n, QPStatus.FAILED, 0, "non-finite entries in the QP data")
+        equality = lower[n:] == upper[n:]
+        if self._model is None or self._fast_dims != (n, m) or not np.array_equal(equality, self._fast_equality):
+            self.reset()
+            self._model = daqp.Model()
+            self._model.settings = self._settings
+            sense = np.zeros(n + m, dtype=np.intc)
+            sense[n:][equality] = self._EQUALITY
+            exitflag, _ = self._model.setup(H, g, A, upper, lower, sense)
+            self._fast_dims, self._fast_equality, self._last = (n, m), equality, None
+        else:
+            exitflag = self._model.update(H=H, f=g, A=A if m else None, bupper=upper, blower=lower)
+        if exitflag < 0:
+            return self._failure(n, QPStatus.FAILED, 0, f"daqp setup/update exit flag {exitflag}")
+        x, _, exitflag, info = self._model.solve()
+        if exitflag > 0:
+            x = np.asarray(x, dtype=np.float64)
+            if np.isfinite(x).all():
+                return QPResult(x, QPStatus.SOLVED, int(info["iterations"]))
+            return self._failure(n, QPStatus.FAILED, int(info["iterations"]), "daqp returned a non-finite solution")
+        status = QPStatus.INFEASIBLE if exitflag == -1 else QPStatus.FAILED
+        return self._failure(n, status, int(info["iterations"]),
+                             f"daqp exit flag {exitflag} ({self._EXIT_TEXT.get(exitflag, 'unknown')})")
 
     def _sense(self, p: _Problem) -> np.ndarray:
         sense = np.zeros(p.n + p.m, dtype=np.intc)  # DAQP requires C int

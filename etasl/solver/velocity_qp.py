@@ -19,48 +19,41 @@ class VelocitySolution:
     conflicting: tuple[str, ...] = ()
 
 
-def assemble(p: CompiledProblem, mu: float):
-    """(H, g, A, lbA, ubA, lb, ub) over x = (column velocities, soft inequality slacks).
+def objective(p: CompiledProblem, mu: float) -> tuple[np.ndarray, np.ndarray]:
+    """(H, g) over x = (column velocities, soft inequality slacks):
 
-    H = mu W_var + J_eq^T (W_eq + mu) J_eq (+ diag(W_ineq + mu) on the slacks),  g = -J_eq^T (W_eq + mu) b_eq.
+    H = mu W_var + J_eq^T (W_eq + mu) J_eq, and diag(W_ineq + mu) on the slacks;  g = -J_eq^T (W_eq + mu) b_eq.
     """
-    n, mi, mh = len(p.columns), p.ineq.size, p.hard.size
-    eq_weight = p.w_eq + mu
-    weighted = p.J_eq.T * eq_weight
-    H = np.zeros((n + mi, n + mi))
-    H[:n, :n] = weighted @ p.J_eq
-    H[np.arange(n), np.arange(n)] += mu * p.var_weight
-    H[np.arange(n, n + mi), np.arange(n, n + mi)] = p.w_ineq + mu
+    n, mi = len(p.columns), p.ineq.size
+    weighted = p.J_eq * (p.w_eq + mu)[:, None]
+    hx = p.J_eq.T @ weighted
+    hx.flat[:: n + 1] += mu * p.var_weight
     g = np.zeros(n + mi)
-    g[:n] = -(weighted @ p.b_eq)
-    A = np.zeros((mh + mi, n + mi))
-    A[:mh, :n] = p.A_hard
-    A[mh:, :n] = p.J_ineq
-    A[np.arange(mh, mh + mi), np.arange(n, n + mi)] = 1.0
-    lbA = np.concatenate([p.lower_hard, p.lower_ineq])
-    ubA = np.concatenate([p.upper_hard, p.upper_ineq])
-    lb = np.concatenate([p.box_lower, np.full(mi, -np.inf)])
-    ub = np.concatenate([p.box_upper, np.full(mi, np.inf)])
-    return H, g, A, lbA, ubA, lb, ub
+    g[:n] = -(weighted.T @ p.b_eq)
+    if mi == 0:
+        return hx, g
+    H = np.zeros((n + mi, n + mi))
+    H[:n, :n] = hx
+    H.flat[n * (n + mi + 1)::n + mi + 1] = p.w_ineq + mu
+    return H, g
 
 
 def solve_velocities(p: CompiledProblem, backend: QPBackend, mu: float) -> VelocitySolution:
-    H, g, A, lbA, ubA, lb, ub = assemble(p, mu)
-    result = backend.solve(H, g, A, lbA, ubA, lb, ub)
+    H, g = objective(p, mu)
+    result = backend.solve_stacked(H, g, p.A, p.lower, p.upper)
     n = len(p.columns)
     if result.ok:
         return VelocitySolution(result.x[:n], result)
-    return VelocitySolution(np.zeros(n), result, _conflicting_rows(p, A, lbA, ubA, lb, ub))
+    return VelocitySolution(np.zeros(n), result, _conflicting_rows(p))
 
 
-def _conflicting_rows(p: CompiledProblem, A, lbA, ubA, lb, ub) -> tuple[str, ...]:
+def _conflicting_rows(p: CompiledProblem) -> tuple[str, ...]:
     """Names of the hard rows that an elastic LP has to relax to become feasible."""
-    mh = p.hard.size
+    mh, n, nx = p.hard.size, len(p.columns), p.n_variables
     if mh == 0:
         return ()
-    n = len(p.columns)
     try:
-        rows = diagnose_infeasible(A[:mh, :n], lbA[:mh], ubA[:mh], lb[:n], ub[:n])
+        rows = diagnose_infeasible(p.A[:mh, :n], p.lower[nx:nx + mh], p.upper[nx:nx + mh], p.lower[:n], p.upper[:n])
     except (ValueError, RuntimeError):
         return ()
     return tuple(p.hard.names[i] for i in rows)
