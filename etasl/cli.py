@@ -14,7 +14,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from .specfile import load_spec_files, parse_settings
 
     ctx = load_spec_files(args.spec, parse_settings(args.set))
-    settings = ControllerSettings(backend=args.backend, regularization=args.regularization)
+    settings = ControllerSettings(backend=args.backend, regularization=args.regularization, native=args.native)
     show_progress = sys.stderr.isatty() and args.duration / args.dt > 2000
     trace = simulate(ctx, args.duration, args.dt, settings, progress=print_progress if show_progress else None)
     if args.out:
@@ -40,6 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--backend", default="daqp", help="QP backend: daqp or piqp (default daqp)")
     sim.add_argument("--regularization", type=float, default=None,
                      help="the regularization mu (default: the spec's solver property, else 1e-4)")
+    sim.add_argument("--native", action="store_true", help="build generated C code in the background")
     sim.set_defaults(run=_simulate)
     return parser
 
