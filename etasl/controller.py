@@ -97,6 +97,7 @@ class TaskController:
         self.native_threads: list = []
         self.native_errors: list[str] = []
         self._monitors = _MonitorState()
+        self._seen_active: set[str] = set(ctx.groups.active)
         self.compilations = 0
         self.error: str | None = None
         self._last_problem: CompiledProblem | None = None
@@ -234,27 +235,39 @@ class TaskController:
             if groups is None or m.group in groups:
                 self._monitors.inside[m.full_name] = True
 
+    def _copy_start_times(self) -> None:
+        """Group start times live in the context (activate_cmd sets them); z needs them too."""
+        for group, symbol in self.ctx.start_times.items():
+            self.z[self.layout.index[symbol.sx.name()]] = self.ctx.start_time_values.get(group, 0.0)
+
+    def _restart_monitors_of_new_groups(self) -> None:
+        """Monitoring starts up again for groups activated since the last tick (by anyone)."""
+        active = self.ctx.groups.active
+        started = active - self._seen_active
+        if started:
+            self.reset_monitors(started)
+        self._seen_active = set(active)
+
     def tick(self, dt: float) -> TickResult:
         """One control step of length dt: joint velocities for the driver, features and time integrated."""
         if self.error is not None:
             return TickResult(np.zeros(len(self.robot_names)), (), False, self.error)
         self.ctx.clock = self.time
-        before = set(self.ctx.groups.active)
+        self._restart_monitors_of_new_groups()
         problem = self.problem()
+        self._copy_start_times()
         problem.evaluate(self.z)
         self._last_problem = problem
         solution = solve_velocities(problem, self.backend, self.mu)
         if not solution.result.ok:
             return self._fail(problem, solution)
         events = self._check_monitors(problem)
-        started = set(self.ctx.groups.active) - before
-        if started:
-            self.reset_monitors(started)
         robot_columns, robot_positions, feature_columns, feature_positions = self._routes[id(problem)]
         qdot = np.zeros(len(self.robot_names))
         qdot[robot_positions] = solution.velocities[robot_columns]
         self.z[feature_positions] += solution.velocities[feature_columns] * dt
         self.z[self._time_index] += dt
+        self.ctx.clock = self.time
         return TickResult(qdot, tuple(events))
 
     def _fail(self, problem: CompiledProblem, solution) -> TickResult:
@@ -288,6 +301,7 @@ class TaskController:
     def outputs(self) -> dict[str, object]:
         """The output expressions' values at the current state."""
         problem = self.problem()
+        self._copy_start_times()
         problem.evaluate(self.z)
         return output_values(self.ctx.outputs, problem.output_values)
 

@@ -111,23 +111,20 @@ def test_inequality_is_inactive_far_from_its_bound(side):
 
 @pytest.mark.parametrize("side", ["lower", "upper"])
 def test_inequality_approaches_its_bound_no_faster_than_first_order(side):
-    c = _bounded(side)
-    free = _bounded(side, with_bound=False)
+    c, free = _bounded(side), _bounded(side, with_bound=False)
     run(free, 500)
     assert free.value_of("q") * c.value_of("q") < 0.0 and abs(free.value_of("q")) > 0.9  # the pull alone goes past 0
-    previous = c.value_of("q")
-    for _ in range(500):
+    q = [c.value_of("q")]
+    for _ in range(300):
         step(c)
-        q = c.value_of("q")
-        assert abs(q) >= (1.0 - 4.0 * DT) * abs(previous) - 1e-12
-        assert q * previous > 0.0  # never crosses the bound
-        previous = q
-    # once the bound is active it is approached exactly as a first order system with K 4
-    tail = [c.value_of("q")]
-    for _ in range(5):
-        step(c)
-        tail.append(c.value_of("q"))
-    assert np.array(tail[1:]) == pytest.approx((1.0 - 4.0 * DT) * np.array(tail[:-1]), abs=1e-12)
+        q.append(c.value_of("q"))
+    q = np.abs(q)
+    assert np.all(q > 0.0)  # never reaches the bound
+    assert np.all(q[1:] >= (1.0 - 4.0 * DT) * q[:-1] - 1e-12)
+    # near the bound the row is active: exactly the first order system with K 4
+    near = np.flatnonzero(q[:-1] < 0.3)
+    assert near.size > 200
+    assert q[near + 1] == pytest.approx((1.0 - 4.0 * DT) * q[near], rel=1e-9)
 
 
 def test_soft_inequality_yields_to_a_heavier_pull():
@@ -499,12 +496,13 @@ def test_constraints_of_inactive_groups_have_no_effect():
         assert c.value_of("p") == pytest.approx((1.0 - 4.0 * DT) ** k, abs=1e-9)
 
 
-def test_no_active_constraint_keeps_the_robot_still():
+@pytest.mark.parametrize("backend", ["daqp", "piqp"])
+def test_no_active_constraint_keeps_the_robot_still(backend):
     ctx = Context()
     q = ctx.variable("q", vartype="robot", initial=1.0)
     with ctx.group("g"):
         ctx.constraint(name="home", expr=q, priority=1)
-    c = controller(ctx)
+    c = controller(ctx, backend=backend)
     results = run(c, 5)
     assert all(r.ok and np.all(r.joint_velocities == 0.0) for r in results)
 

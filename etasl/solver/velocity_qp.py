@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .formulation import CompiledProblem
-from .qp import QPBackend, QPResult, diagnose_infeasible
+from .qp import QPBackend, QPResult, QPStatus, diagnose_infeasible
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,8 @@ def objective(p: CompiledProblem, mu: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def solve_velocities(p: CompiledProblem, backend: QPBackend, mu: float) -> VelocitySolution:
+    if p.n_variables == 0:  # nothing to move (no active constraint uses a variable)
+        return VelocitySolution(np.zeros(0), QPResult(np.zeros(0), QPStatus.SOLVED, 0))
     H, g = objective(p, mu)
     result = backend.solve_stacked(H, g, p.A, p.lower, p.upper)
     n = len(p.columns)
