@@ -87,7 +87,6 @@ _NODE_OF_OP: dict[int, str] = {op: name for table in (UNARY_NODES, BINARY_NODES)
 
 # Auxiliary kinds: the names a document uses, and the spellings an Aux may carry.
 AUX_KINDS = ("constant", "initial")
-_AUX_KIND_NAMES = {"constant": "constant", "c": "constant", "initial": "initial", "i": "initial"}
 
 _TOP_LEVEL = ("format", "version", "graph", "variables", "inputs", "groups", "start_times",
               "start_time_values", "auxiliaries", "constraints", "constraint_names", "boxes", "monitors",
@@ -282,10 +281,9 @@ class _DocumentWriter:
 
     @staticmethod
     def _aux_kind(aux: Aux) -> str:
-        kind = _AUX_KIND_NAMES.get(aux.kind)
-        if kind is None:
+        if aux.kind not in AUX_KINDS:
             raise SerializationError(f"auxiliary node {aux.symbol.name()!r} has an unknown kind {aux.kind!r}")
-        return kind
+        return aux.kind
 
     def _variable(self, v: Variable) -> dict[str, Any]:
         return {"name": v.name, "vartype": v.vartype, "initial": _encode_number(v.initial),
