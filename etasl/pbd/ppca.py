@@ -1,0 +1,348 @@
+"""Probabilistic PCA of a population of stacked trajectory vectors, in closed form.
+
+The model of a vector f (dimension D = N * dof) with q hidden shape parameters x:
+
+    f = H x + b + eps,    x ~ N(0, I_q),    eps ~ N(0, sigma^2 I_D)
+    =>  f ~ N(b, C),      C = H H^T + sigma^2 I.
+
+Maximum likelihood in closed form (Tipping & Bishop 1999), from the n sample vectors f_i:
+
+    b       = (1/n) sum f_i                                  the sample mean
+    S       = (1/n) sum (f_i - b)(f_i - b)^T = U diag(lambda) U^T,   lambda_1 >= lambda_2 >= ...
+    sigma^2 = (1 / (D - q)) sum_{j > q} lambda_j               the mean of the discarded eigenvalues
+    H       = U_q (Lambda_q - sigma^2 I)^(1/2)                 (up to a rotation of x; columns are
+                                                               orthogonal, signs fixed: largest entry > 0)
+
+so C has the eigenvectors of S, the eigenvalues lambda_1..lambda_q, and sigma^2 in every other direction,
+and trace(C) = trace(S). The eigen decomposition comes from the SVD of the n x D centered data, so the
+cost is O(n D min(n, D)); with fewer samples than dimensions (the usual case) lambda_j = 0 for j >= n.
+
+Choice of q (``n_modes="auto"``, the default, no tuning): the smallest q whose modes explain a
+fraction ``explained`` (default 0.95) of the total variance trace(S), capped by n - 1 (the rank of S)
+and by D - 1, and counting only eigenvalues above the noise floor. ``n_modes=None`` keeps every mode
+above the floor (at most n - 1); an integer asks for that many.
+
+Noise floor: with q = n - 1 (always the case with 2 demonstrations) the discarded eigenvalues are all
+zero and the maximum likelihood sigma^2 = 0 (a singular C). sigma^2 is therefore at least
+``noise_floor`` (default 1e-6 * trace(S) / D, and at least 1e-12 * (1 + mean(b^2))), so that C is always
+positive definite. Note that with n < D the closed form underestimates the per-entry noise of the
+demonstrations (it spreads the residual variance of n - 1 - q directions over D - q).
+
+Conditioning (partial observation): observing the entries o of f, with extra observation noise r,
+f_o = H_o x + b_o + eps_o,  eps_o ~ N(0, s I), s = sigma^2 + r, and a prior x ~ N(m0, P0) (default N(0, I)):
+
+    P = (P0^-1 + H_o^T H_o / s)^-1,     m = P (P0^-1 m0 + H_o^T (f_o - b_o) / s)
+
+and the rest u of the trajectory is predicted as  f_u ~ N(H_u m + b_u, H_u P H_u^T + sigma^2 I).
+With the default prior and r = 0 this is exactly the Gaussian conditioning of the joint N(b, C).
+
+Consistency: the normalized innovation squared of the observation under the model's predictive
+distribution, NIS = nu^T (H_o P0 H_o^T + s I)^-1 nu with nu = f_o - b_o - H_o m0, is chi-square with
+m = len(o) degrees of freedom when the observation comes from the model; it is consistent when NIS is
+below the chi-square quantile of the given probability (default 0.99). Inverses of D x D matrices are
+never formed: the Woodbury identity reduces them to q x q.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from scipy import linalg, stats
+
+from ..errors import SpecError
+
+DEFAULT_EXPLAINED = 0.95
+RELATIVE_NOISE_FLOOR = 1e-6
+
+
+@dataclass(frozen=True)
+class Gaussian:
+    """A Gaussian N(mean, covariance)."""
+
+    mean: np.ndarray
+    covariance: np.ndarray
+
+    @property
+    def std(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.covariance))
+
+    def mahalanobis(self, value: np.ndarray) -> float:
+        """sqrt((value - mean)^T covariance^-1 (value - mean))."""
+        diff = np.asarray(value, dtype=float) - self.mean
+        return float(np.sqrt(diff @ linalg.cho_solve(linalg.cho_factor(self.covariance), diff)))
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """The predicted entries (indices into f) of a trajectory vector, and the latent posterior used."""
+
+    indices: np.ndarray
+    mean: np.ndarray
+    covariance: np.ndarray
+    latent: Gaussian
+
+    @property
+    def std(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.covariance))
+
+
+@dataclass(frozen=True)
+class Consistency:
+    """NIS of an observation, its chi-square threshold at ``probability`` and the verdict."""
+
+    nis: float
+    dof: int
+    threshold: float
+    probability: float
+
+    @property
+    def consistent(self) -> bool:
+        return self.nis <= self.threshold
+
+    @property
+    def p_value(self) -> float:
+        """The probability of an NIS at least this large for an observation from the model."""
+        return float(stats.chi2.sf(self.nis, self.dof))
+
+
+@dataclass(frozen=True)
+class PPCAModel:
+    """b (D,), H (D x q), sigma^2, and the eigenvalues of the sample covariance (descending)."""
+
+    mean: np.ndarray
+    modes: np.ndarray
+    noise_variance: float
+    eigenvalues: np.ndarray
+    n_samples: int
+
+    # --- fitting --------------------------------------------------------------------------------
+    @classmethod
+    def fit(cls, vectors: np.ndarray, n_modes: int | str | None = "auto", explained: float = DEFAULT_EXPLAINED,
+            noise_floor: float | None = None) -> "PPCAModel":
+        """The closed-form maximum likelihood pPCA of the rows of ``vectors`` (n x D)."""
+        data = _checked_vectors(vectors)
+        n, dim = data.shape
+        mean = data.mean(axis=0)
+        _, singular, vt = linalg.svd(data - mean, full_matrices=False)
+        eigenvalues = singular**2 / n
+        floor = _noise_floor(noise_floor, eigenvalues, mean, dim)
+        q = _choose_modes(n_modes, explained, eigenvalues, floor, n, dim)
+        sigma2 = max(float(eigenvalues[q:].sum()) / (dim - q), floor)
+        modes = vt[:q].T * np.sqrt(np.maximum(eigenvalues[:q] - sigma2, 0.0))
+        return cls(mean, _fix_signs(modes), sigma2, eigenvalues, n)
+
+    @property
+    def dimension(self) -> int:
+        return self.mean.size
+
+    @property
+    def n_modes(self) -> int:
+        return self.modes.shape[1]
+
+    @property
+    def explained_variance_ratio(self) -> float:
+        """The fraction of trace(S) that the q modes' eigenvalues hold."""
+        total = float(self.eigenvalues.sum())
+        return float(self.eigenvalues[: self.n_modes].sum() / total) if total > 0 else 1.0
+
+    def covariance(self) -> np.ndarray:
+        """C = H H^T + sigma^2 I (dense D x D, for inspection and small problems)."""
+        return self.modes @ self.modes.T + self.noise_variance * np.eye(self.dimension)
+
+    # --- density and generation -----------------------------------------------------------------
+    def log_likelihood(self, vectors: np.ndarray) -> np.ndarray:
+        """log N(f; b, C) of each row (or of one vector), via |C| = sigma^(2(D-q)) |M|, M = H^T H + sigma^2 I."""
+        data = np.atleast_2d(np.asarray(vectors, dtype=float))
+        self._check_dimension(data.shape[1], "log_likelihood")
+        residual = data - self.mean
+        sigma2, h, dim, q = self.noise_variance, self.modes, self.dimension, self.n_modes
+        quadratic = np.einsum("ij,ij->i", residual, residual) / sigma2
+        logdet = (dim - q) * np.log(sigma2)
+        if q:
+            factor = linalg.cho_factor(h.T @ h + sigma2 * np.eye(q))
+            projected = residual @ h
+            quadratic -= np.einsum("ij,ji->i", projected, linalg.cho_solve(factor, projected.T)) / sigma2
+            logdet += 2.0 * np.sum(np.log(np.diag(factor[0])))
+        result = -0.5 * (dim * np.log(2 * np.pi) + logdet + quadratic)
+        return result if np.ndim(vectors) == 2 else result[0]
+
+    def generate(self, x: Sequence[float]) -> np.ndarray:
+        """The noise-free trajectory vector b + H x of given shape parameters."""
+        x = np.asarray(x, dtype=float).reshape(-1)
+        if x.size != self.n_modes:
+            raise SpecError(f"generate: expected {self.n_modes} shape parameters, got {x.size}")
+        return self.mean + self.modes @ x
+
+    def sample(self, n: int, seed: int | np.random.Generator | None = None, noise: bool = True) -> np.ndarray:
+        """n vectors (n x D) drawn from the model: x ~ N(0, I), f = H x + b (+ eps ~ N(0, sigma^2 I))."""
+        rng = np.random.default_rng(seed)
+        x = rng.standard_normal((n, self.n_modes))
+        f = self.mean + x @ self.modes.T
+        if noise:
+            f = f + np.sqrt(self.noise_variance) * rng.standard_normal(f.shape)
+        return f
+
+    # --- conditioning ---------------------------------------------------------------------------
+    def prior(self) -> Gaussian:
+        """The prior of the shape parameters, N(0, I)."""
+        return Gaussian(np.zeros(self.n_modes), np.eye(self.n_modes))
+
+    def latent_posterior(self, values: Sequence[float], observed=None, noise: float = 0.0,
+                         prior: Gaussian | None = None) -> Gaussian:
+        """p(x | f_o): the shape parameters given the observed entries (all entries when observed is None)."""
+        obs, f_o, s = self._observation(values, observed, noise)
+        return condition(self.modes[obs], f_o - self.mean[obs], s, prior or self.prior())
+
+    def predict(self, values: Sequence[float], observed, noise: float = 0.0, prior: Gaussian | None = None,
+                targets=None) -> Prediction:
+        """The entries ``targets`` (default: the unobserved ones) given the observed entries."""
+        obs, _, _ = self._observation(values, observed, noise)
+        latent = self.latent_posterior(values, observed, noise, prior)
+        if targets is None:
+            targets = np.setdiff1d(np.arange(self.dimension), obs)
+        else:
+            targets = self._indices(targets, "targets")
+        h_u = self.modes[targets]
+        mean = h_u @ latent.mean + self.mean[targets]
+        covariance = h_u @ latent.covariance @ h_u.T + self.noise_variance * np.eye(targets.size)
+        return Prediction(targets, mean, _symmetric(covariance), latent)
+
+    def consistency(self, values: Sequence[float], observed=None, noise: float = 0.0, prior: Gaussian | None = None,
+                    probability: float = 0.99) -> Consistency:
+        """NIS of the observation under N(H_o m0 + b_o, H_o P0 H_o^T + s I) against the chi-square quantile."""
+        obs, f_o, s = self._observation(values, observed, noise)
+        return consistency(self.modes[obs], f_o - self.mean[obs], s, prior or self.prior(), probability)
+
+    # --- helpers --------------------------------------------------------------------------------
+    def _observation(self, values, observed, noise: float) -> tuple[np.ndarray, np.ndarray, float]:
+        obs = np.arange(self.dimension) if observed is None else self._indices(observed, "observed")
+        f_o = np.asarray(values, dtype=float).reshape(-1)
+        if f_o.size == self.dimension and obs.size != self.dimension:
+            f_o = f_o[obs]  # a full-length vector with a selection of observed entries
+        if f_o.size != obs.size:
+            raise SpecError(f"{obs.size} observed entries but {f_o.size} values")
+        if not np.all(np.isfinite(f_o)):
+            raise SpecError("the observed values contain NaN or infinite values")
+        if not (np.isfinite(noise) and noise >= 0):
+            raise SpecError(f"observation noise = {noise} must be a finite variance >= 0")
+        return obs, f_o, self.noise_variance + float(noise)
+
+    def _indices(self, selection, what: str) -> np.ndarray:
+        selection = np.asarray(selection)
+        if selection.dtype == bool:
+            if selection.shape != (self.dimension,):
+                raise SpecError(f"{what}: a mask needs {self.dimension} entries, got {selection.shape}")
+            return np.flatnonzero(selection)
+        indices = selection.astype(int).reshape(-1)
+        if indices.size == 0 or indices.min() < 0 or indices.max() >= self.dimension:
+            raise SpecError(f"{what}: indices must be in [0, {self.dimension}) and not empty")
+        if np.unique(indices).size != indices.size:
+            raise SpecError(f"{what}: indices must not repeat")
+        return indices
+
+    def _check_dimension(self, size: int, where: str) -> None:
+        if size != self.dimension:
+            raise SpecError(f"{where}: vectors of dimension {self.dimension} expected, got {size}")
+
+
+def condition(h_o: np.ndarray, residual: np.ndarray, variance: float, prior: Gaussian) -> Gaussian:
+    """The posterior of x for residual = H_o x + eps, eps ~ N(0, variance I), x ~ prior (information form):
+    P = (P0^-1 + H_o^T H_o / variance)^-1,  m = P (P0^-1 m0 + H_o^T residual / variance)."""
+    _check_prior(prior, h_o.shape[1])
+    prior_info = _inverse_spd(prior.covariance)
+    covariance = _inverse_spd(prior_info + h_o.T @ h_o / variance)
+    mean = covariance @ (prior_info @ prior.mean + h_o.T @ residual / variance)
+    return Gaussian(mean, _symmetric(covariance))
+
+
+def consistency(h_o: np.ndarray, residual: np.ndarray, variance: float, prior: Gaussian,
+                probability: float = 0.99) -> Consistency:
+    """NIS = nu^T S^-1 nu, nu = residual - H_o m0, S = H_o P0 H_o^T + variance I (Woodbury: only q x q
+    solves), with its chi-square threshold at ``probability`` for len(residual) degrees of freedom."""
+    if not 0.0 < probability < 1.0:
+        raise SpecError(f"consistency: probability = {probability} must be in (0, 1)")
+    _check_prior(prior, h_o.shape[1])
+    innovation = residual - h_o @ prior.mean
+    nis = float(innovation @ innovation / variance)
+    if h_o.shape[1]:
+        information = _inverse_spd(prior.covariance) + h_o.T @ h_o / variance
+        projected = h_o.T @ innovation
+        nis -= float(projected @ linalg.solve(information, projected, assume_a="pos")) / variance**2
+    dof = innovation.size
+    return Consistency(nis, dof, float(stats.chi2.ppf(probability, dof)), probability)
+
+
+def _check_prior(prior: Gaussian, q: int) -> None:
+    mean, cov = np.asarray(prior.mean), np.asarray(prior.covariance)
+    if mean.shape != (q,) or cov.shape != (q, q):
+        raise SpecError(f"the prior of the shape parameters must have {q} entries and a {q} x {q} covariance, "
+                        f"got {mean.shape} and {cov.shape}")
+
+
+def _checked_vectors(vectors) -> np.ndarray:
+    data = np.asarray(vectors, dtype=float)
+    if data.ndim != 2:
+        raise SpecError(f"pPCA: expected n x D vectors, got an array of shape {data.shape}")
+    if data.shape[0] < 2:
+        raise SpecError(f"pPCA: needs at least 2 vectors (demonstrations), got {data.shape[0]}")
+    if data.shape[1] < 2:
+        raise SpecError(f"pPCA: vectors need at least 2 entries, got {data.shape[1]}")
+    if not np.all(np.isfinite(data)):
+        raise SpecError("pPCA: the vectors contain NaN or infinite values")
+    return data
+
+
+def _noise_floor(noise_floor: float | None, eigenvalues: np.ndarray, mean: np.ndarray, dim: int) -> float:
+    if noise_floor is not None:
+        if not (np.isfinite(noise_floor) and noise_floor > 0):
+            raise SpecError(f"pPCA: noise_floor = {noise_floor} must be a finite number > 0")
+        return float(noise_floor)
+    relative = RELATIVE_NOISE_FLOOR * float(eigenvalues.sum()) / dim
+    return max(relative, 1e-12 * (1.0 + float(np.mean(mean**2))))
+
+
+def _choose_modes(n_modes, explained: float, eigenvalues: np.ndarray, floor: float, n: int, dim: int) -> int:
+    usable = min(int(np.sum(eigenvalues > floor)), n - 1, dim - 1)
+    if isinstance(n_modes, str):
+        if n_modes != "auto":
+            raise SpecError(f"pPCA: n_modes = {n_modes!r}; valid: 'auto', None or an integer")
+        if not 0.0 < explained <= 1.0:
+            raise SpecError(f"pPCA: explained = {explained} must be in (0, 1]")
+        total = float(eigenvalues.sum())
+        if usable == 0 or total <= 0:
+            return 0
+        cumulative = np.cumsum(eigenvalues) / total
+        return min(int(np.searchsorted(cumulative, explained - 1e-12)) + 1, usable)
+    if n_modes is None:
+        return usable
+    if isinstance(n_modes, bool) or not isinstance(n_modes, (int, np.integer)) or n_modes < 0:
+        raise SpecError(f"pPCA: n_modes = {n_modes!r} must be 'auto', None or an integer >= 0")
+    if n_modes > min(n - 1, dim - 1):
+        raise SpecError(f"pPCA: n_modes = {n_modes} is more than {min(n - 1, dim - 1)}, "
+                        f"the most {n} vectors of dimension {dim} support")
+    return int(n_modes)
+
+
+def _fix_signs(modes: np.ndarray) -> np.ndarray:
+    """Each column turned so that its entry of largest magnitude is positive (a reproducible choice)."""
+    if modes.size == 0:
+        return modes
+    largest = modes[np.argmax(np.abs(modes), axis=0), np.arange(modes.shape[1])]
+    return modes * np.where(largest < 0, -1.0, 1.0)
+
+
+def _inverse_spd(matrix: np.ndarray) -> np.ndarray:
+    matrix = np.atleast_2d(np.asarray(matrix, dtype=float))
+    if matrix.size == 0:
+        return matrix
+    try:
+        factor = linalg.cho_factor(matrix)
+    except linalg.LinAlgError:
+        raise SpecError("a covariance (or information) matrix is not positive definite") from None
+    return linalg.cho_solve(factor, np.eye(matrix.shape[0]))
+
+
+def _symmetric(matrix: np.ndarray) -> np.ndarray:
+    return 0.5 * (matrix + matrix.T)
