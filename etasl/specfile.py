@@ -1,7 +1,8 @@
 """Loading task specifications from files into one Context (in order, as the original's drivers do).
 
 ``.py``: a Python file defining ``def spec(ctx)`` or ``def spec(ctx, params)`` (local, trusted files only);
-``.json``: a serialized spec document (data only).
+``.json``: a serialized spec document (data only);
+``.lua``: an eTaSL task specification in Lua, run in a sandbox (see ``etasl.lua``).
 """
 
 from __future__ import annotations
@@ -45,11 +46,16 @@ def load_python_spec(path: Path, ctx: Context, params: Mapping[str, object]) -> 
 
 
 def load_spec_files(paths: list[str | Path], params: Mapping[str, object] | None = None,
-                    ctx: Context | None = None) -> Context:
-    """Loads each file in order into one context."""
+                    ctx: Context | None = None, lua_options: object | None = None) -> Context:
+    """Loads each file in order into one context.
+
+    From the first ``.lua`` file on, the rest of the files go to the Lua loader, which runs them in one
+    Lua state (so a robot file's globals reach the task file after it); ``lua_options`` is an
+    ``etasl.lua.LuaOptions`` (limits, whether files beside the spec may be required).
+    """
     ctx = ctx or Context()
     params = params or {}
-    for raw in paths:
+    for index, raw in enumerate(paths):
         path = Path(raw)
         if not path.is_file():
             raise SpecError(f"{path}: no such spec file")
@@ -64,7 +70,7 @@ def load_spec_files(paths: list[str | Path], params: Mapping[str, object] | None
         elif path.suffix == ".lua":
             from .lua import load_lua_files
 
-            return load_lua_files(paths, params, ctx)
+            return load_lua_files(paths[index:], params, ctx, lua_options)
         else:
             raise SpecError(f"{path}: unknown spec file type {path.suffix!r}; expected .py, .lua or .json")
     return ctx

@@ -1,0 +1,228 @@
+"""Loading Lua task specifications into a Context, several files into one, as the original's drivers do.
+
+The files share one Lua state, so a robot file can leave globals (``robot = ...``) that the task file
+after it uses. ``ctx`` and ``time`` are globals from the start, like the expression library; the
+libraries ``context``, ``geometric``, ``geometric3``, ``robot_definitions`` and ``task_library`` come
+with ``require``. Parameters (``--set name=value``) are globals too, and ``readFromParam(name)``
+looks a parameter up first.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from ..context import Context
+from ..errors import SpecError
+from . import sandbox as sb
+from .bridge import Bridge
+from .diagnostics import SourceFiles, spec_error
+
+#: The Lua libraries shipped in etasl/lua/lib (files whose name starts with "_" are private).
+LIBRARIES = ("context", "geometric", "geometric3", "robot_definitions", "task_library")
+
+#: Libraries of the original (or of Lua) that a spec may require but that etasl does not provide.
+NOT_AVAILABLE = {
+    "os": "the os library is not available to a spec", "io": "the io library is not available to a spec",
+    "debug": "the debug library is not available to a spec", "package": "package is not available to a spec",
+    "collision": "the original's collision library is not supported by etasl yet (use task_library's "
+                 "CollisionConstraint for capsules)",
+    "libexpressiongraph_spline": "splines are not supported by etasl yet",
+    "libexpressiongraph_velocities": "the original's velocity library is not supported by etasl yet",
+    "libexpressiongraph_context_lua": "the context is given: use require('context')",
+    "rfsm": "finite state machines run outside the task specification",
+    "ilua": "the interactive console is not available", "urdfreader": "use UrdfExpr()",
+}
+_MODULE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+MAX_SOURCE_BYTES = 4 * 2**20
+
+
+@dataclass(frozen=True)
+class LuaOptions:
+    """How a Lua spec is run: its caps, and whether it may require .lua files beside it."""
+
+    max_memory: int = sb.LuaLimits.max_memory
+    max_instructions: int = sb.LuaLimits.max_instructions
+    max_seconds: float | None = sb.LuaLimits.max_seconds
+    allow_local_require: bool = False
+    print_sink: Callable[[str], None] | None = None
+
+    @property
+    def limits(self) -> sb.LuaLimits:
+        return sb.LuaLimits(self.max_memory, self.max_instructions, self.max_seconds)
+
+
+class LuaSession:
+    """One sandboxed Lua state bound to one Context."""
+
+    def __init__(self, ctx: Context, params: Mapping[str, object], options: LuaOptions):
+        self.ctx, self.params, self.options = ctx, dict(params), options
+        self.sources = SourceFiles()
+        self.folders: list[Path] = []
+        self.sandbox = sb.Sandbox(options.limits, options.print_sink)
+        self.bridge = Bridge(self.sandbox, self.find_module, self.resolve_file, self.resolve_param)
+        self._start()
+
+    def _start(self) -> None:
+        g = self.sandbox.globals
+        b = self.sandbox.runtime.execute(sb.library_source("_bridge"), self.bridge.lua_table(), self.sandbox.api,
+                                         name="=etasl:_bridge.lua", mode="t")
+        self.bridge.wrap = b.wrap
+        g.require = b.require
+        g.ctx = self.bridge.wrapped(self.ctx)
+        g.time = self.bridge.wrapped(self.ctx.time)
+        for name, value in self.params.items():
+            self._set_parameter(name, value)
+
+    def _set_parameter(self, name: str, value: object) -> None:
+        g = self.sandbox.globals
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+            raise SpecError(f"--set {name}=...: a Lua parameter name must be an identifier")
+        if g[name] is not None:
+            raise SpecError(f"--set {name}=...: '{name}' is already a name of the spec environment; choose another")
+        g[name] = value
+
+    # --- modules and files ----------------------------------------------------------------------
+    def find_module(self, name: Any) -> tuple[str, str, bool]:
+        """(source, chunk name, is a shipped library) for require(name)."""
+        if not isinstance(name, str):
+            raise SpecError(f"require expects a module name (a string), got {type(name).__name__}")
+        if name in LIBRARIES:
+            return sb.library_source(name), f"=etasl:{name}.lua", True
+        if name in NOT_AVAILABLE:
+            raise SpecError(f"require('{name}'): {NOT_AVAILABLE[name]}")
+        if not self.options.allow_local_require:
+            raise SpecError(f"require('{name}'): no shipped library of that name (available: {', '.join(LIBRARIES)}); "
+                            "requiring files beside the spec is not allowed here (allow_local_require / --allow-require)")
+        if not _MODULE_NAME.fullmatch(name):
+            raise SpecError(f"require('{name}'): a module name is words separated by dots")
+        relative = Path(*name.split(".")).with_suffix(".lua")
+        for folder in self.folders:
+            candidate = (folder / relative).resolve()
+            if candidate.is_file() and candidate.is_relative_to(folder.resolve()):
+                text = _read(candidate)
+                display = str(folder / relative)
+                self.sources.add(display, text)
+                return text, f"@{display}", False
+        raise SpecError(f"require('{name}'): no file {relative} beside the spec "
+                        f"(looked in {', '.join(map(str, self.folders)) or 'no folder'})")
+
+    def resolve_file(self, path: Any) -> str:
+        """A URDF path as the spec gives it: as is, else beside a spec file; robot names pass through."""
+        if not isinstance(path, str):
+            raise SpecError(f"readFromFile expects a file name, got {type(path).__name__}")
+        if Path(path).is_file():
+            return path
+        for folder in self.folders:
+            if (folder / path).is_file():
+                return str(folder / path)
+        return path
+
+    def resolve_param(self, name: Any) -> tuple[str, str]:
+        """readFromParam: a parameter (--set name=file.urdf or XML text), else a robot of example-robot-data."""
+        if not isinstance(name, str):
+            raise SpecError(f"readFromParam expects a parameter name, got {type(name).__name__}")
+        for key in (name, name.strip("/").replace("/", "_")):
+            value = self.params.get(key)
+            if isinstance(value, str):
+                return ("xml", value) if value.lstrip().startswith("<") else ("file", self.resolve_file(value))
+        parts = [p for p in name.split("/") if p and p != "robot_description"]
+        return "file", parts[-1] if parts else name
+
+    # --- running ------------------------------------------------------------------------------
+    def run_file(self, path: Path) -> None:
+        display = str(path)
+        text = _read(path)
+        self.sources.add(display, text)
+        folder = path.parent
+        if folder not in self.folders:
+            self.folders.append(folder)
+        function, message = self.sandbox.load(text, f"@{display}")
+        if function is None:
+            raise spec_error(f"{message}\n  (a Lua syntax error)", display, None, self.sources)
+        ok, kind, error, file, line, traceback = self.sandbox.run(function)
+        if not ok:
+            raise self._error(kind, error, file or display, line, traceback)
+
+    def _error(self, kind: str, error: Any, file: str, line: int | None, traceback: str) -> SpecError:
+        if kind == "limit":
+            text = self.options.limits.describe(self.sandbox.exhausted() or "instructions")
+        elif kind == "memory":
+            text = (f"the memory limit of {self.options.max_memory / 2**20:g} MiB for Lua was exceeded "
+                    "(a huge table or string?)")
+            line = None
+        elif kind == "python" and isinstance(error, SpecError):
+            text = str(error)
+        elif kind == "python" and isinstance(error, BaseException):
+            text = f"{type(error).__name__}: {error}"
+        else:
+            text = _with_library_hint(str(error))
+        return spec_error(text, file, line, self.sources, traceback)
+
+
+#: The globals each shipped library defines, for the hint when a spec forgot to require it.
+LIBRARY_GLOBALS = {
+    "context": ("Variable", "Constraint", "BoxConstraint", "VelocityConstraint", "Monitor", "deriv", "UrdfExpr",
+                "create_motionprofile_trapezoidal", "get_duration", "get_output_profile", "rospack_find",
+                "make_identifier", "addJointsToOutputExpression"),
+    "geometric": ("translate_x", "translate_y", "translate_z", "rotate_x", "rotate_y", "rotate_z",
+                  "angle_between_vectors", "angle_between_vectors2", "angle_plane_vector", "angle_plane_plane",
+                  "distance_point_point", "distance_line_point", "distance_line_line", "camera_model",
+                  "distance_segment_segment", "distance_segment_point", "trajectory_circular"),
+    "geometric3": ("angle_line_line", "angle_line_plane", "distance_point_line", "distance_point_plane",
+                   "distance_line_plane", "distance_plane_plane"),
+    "robot_definitions": ("Robot_bimanual", "PR2_START"),
+    "task_library": ("CollisionConstraint", "desired_joint_positions", "link_distance"),
+}
+_NIL_GLOBAL = re.compile(r"a nil value \(global '(\w+)'\)")
+
+
+def _with_library_hint(message: str) -> str:
+    match = _NIL_GLOBAL.search(message)
+    if match:
+        for library, names in LIBRARY_GLOBALS.items():
+            if match.group(1) in names:
+                return f"{message}\n  {match.group(1)} is defined by require(\"{library}\")"
+    return message
+
+
+def _read(path: Path) -> str:
+    try:
+        data = path.read_bytes()
+    except OSError as error:
+        raise SpecError(f"{path}: cannot be read: {error.strerror}") from None
+    if len(data) > MAX_SOURCE_BYTES:
+        raise SpecError(f"{path}: a spec file of {len(data)} bytes is larger than {MAX_SOURCE_BYTES} bytes")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise SpecError(f"{path}: not UTF-8 text ({error.reason} at byte {error.start})") from None
+
+
+def load_lua_files(paths: Sequence[str | Path], params: Mapping[str, object] | None = None,
+                   ctx: Context | None = None, options: LuaOptions | None = None) -> Context:
+    """Runs the files in order in one Lua state bound to ``ctx`` (a new Context if None) and returns it.
+
+    Python spec files (.py) among them are loaded in their turn into the same context.
+    """
+    ctx = ctx if ctx is not None else Context()
+    params = params or {}
+    session = LuaSession(ctx, params, options or LuaOptions())
+    for raw in paths:
+        path = Path(raw)
+        if not path.is_file():
+            raise SpecError(f"{path}: no such spec file")
+        if path.suffix == ".lua":
+            session.run_file(path)
+        elif path.suffix == ".py":
+            from ..specfile import load_python_spec
+
+            load_python_spec(path, ctx, params)
+        else:
+            raise SpecError(f"{path}: a {path.suffix or 'file without suffix'} cannot be loaded together with Lua specs")
+    return ctx
+
+
+__all__ = ["LIBRARIES", "LuaOptions", "LuaSession", "load_lua_files"]

@@ -1,0 +1,140 @@
+"""The Lua sandbox: every way out to the machine or into Python's internals is closed, and runaway
+specs (endless loops, huge tables) stop within a second with a clear error."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+
+from etasl.errors import SpecError
+from etasl.lua import LuaOptions, load_lua_files
+
+
+def run(tmp_path: Path, source: str, options: LuaOptions | None = None, name: str = "spec.lua"):
+    path = tmp_path / name
+    path.write_text(source)
+    return load_lua_files([path], options=options)
+
+
+def refused(tmp_path: Path, source: str, *fragments: str, options: LuaOptions | None = None) -> str:
+    with pytest.raises(SpecError) as info:
+        run(tmp_path, source, options)
+    text = str(info.value)
+    for fragment in fragments:
+        assert fragment in text, text
+    return text
+
+
+@pytest.mark.parametrize("name", ["os", "io", "debug", "package", "load", "loadstring", "dofile", "loadfile",
+                                  "collectgarbage", "python", "warn"])
+def test_dangerous_globals_are_absent(tmp_path, name):
+    refused(tmp_path, f"assert({name} == nil, '{name} is there')\nlocal x = {name}.anything",
+            "spec.lua:2:", "attempt to index a nil value")
+
+
+@pytest.mark.parametrize("call", ["os.execute('echo escaped')", "io.open('/etc/passwd')", "os.getenv('HOME')",
+                                  "debug.getregistry()", "package.loadlib('libc.so.6', 'system')",
+                                  "collectgarbage('count')", "dofile('/etc/passwd')",
+                                  "load('return 1')()", "loadstring('return 1')()", "python.eval('1')",
+                                  "string.dump(print)"])
+def test_each_escape_fails(tmp_path, call):
+    refused(tmp_path, f"require('context')\n{call}\n", "spec.lua:2:")
+
+
+@pytest.mark.parametrize("module", ["os", "io", "debug", "package"])
+def test_require_of_standard_modules_is_refused(tmp_path, module):
+    refused(tmp_path, f"require('{module}')\n", "spec.lua:1:", f"require('{module}')", "not available")
+
+
+def test_require_of_unknown_or_unsupported_modules_is_refused(tmp_path):
+    refused(tmp_path, "require('socket')\n", "spec.lua:1:", "no shipped library", "context, geometric")
+    refused(tmp_path, "require('collision')\n", "spec.lua:1:", "not supported by etasl yet")
+
+
+def test_files_beside_the_spec_only_when_allowed(tmp_path):
+    (tmp_path / "helpers.lua").write_text("return { answer = 42 }\n")
+    source = "local h = require('helpers')\nassert(h.answer == 42)\n"
+    refused(tmp_path, source, "spec.lua:1:", "not allowed")
+    run(tmp_path, source, LuaOptions(allow_local_require=True))
+    refused(tmp_path, "require('..etc.passwd')\n", "words separated by dots",
+            options=LuaOptions(allow_local_require=True))
+
+
+def test_wrapped_objects_do_not_reach_python(tmp_path):
+    source = """
+    require('context')
+    local e = vector(1, 2, 3)
+    assert(getmetatable(e) == 'etasl Vector')          -- a protected metatable: a string
+    assert(not pcall(setmetatable, e, {}))
+    local ok, err = pcall(function() return e.__class__ end)
+    assert(not ok and tostring(err):find('no field or method'), tostring(err))
+    ok, err = pcall(function() return ctx.__dict__ end)
+    assert(not ok)
+    -- the raw Python object inside the wrapper has no fields either
+    for key, raw in pairs(e) do
+        assert(type(raw) == 'userdata')
+        assert(getmetatable(raw) == nil)
+        ok, err = pcall(function() return raw.__class__ end)
+        assert(not ok, 'reached __class__')
+        ok, err = pcall(function() return raw.sx end)
+        assert(not ok, 'reached a Python attribute')
+        ok, err = pcall(function() return raw[1] end)
+        assert(not ok, 'indexed a Python object')
+        ok, err = pcall(raw)
+        assert(not ok, 'called a Python object')
+    end
+    -- an exception object caught by pcall is opaque as well
+    ok, err = pcall(Constraint, { context = ctx, name = 'x', expr = 1 })
+    assert(not ok)
+    ok = pcall(function() return err.__traceback__ end)
+    assert(not ok, 'reached an exception traceback')
+    """
+    run(tmp_path, source)
+
+
+def test_an_endless_loop_fails_within_a_second(tmp_path):
+    start = time.perf_counter()
+    text = refused(tmp_path, "require('context')\nwhile true do end\n", "spec.lua:2:", "instruction limit")
+    assert time.perf_counter() - start < 1.0
+    assert "endless loop" in text
+
+
+@pytest.mark.parametrize("source", [
+    "while true do pcall(function() while true do end end) end",
+    "while true do xpcall(function() while true do end end, function(e) return e end) end",
+    "local co = coroutine.wrap(function() while true do end end)\nco()",
+    "while true do coroutine.resume(coroutine.create(function() while true do end end)) end",
+    "local function f() return f() end\nwhile true do pcall(f) end",
+])
+def test_catching_the_limit_does_not_escape_it(tmp_path, source):
+    start = time.perf_counter()
+    refused(tmp_path, source, "limit")
+    assert time.perf_counter() - start < 1.0
+
+
+def test_the_instruction_cap_is_configurable(tmp_path):
+    loop = "local n = 0\nfor i = 1, 2000000 do n = n + i end\n"
+    refused(tmp_path, loop, "instruction limit of 100,000", options=LuaOptions(max_instructions=100_000))
+    run(tmp_path, loop, LuaOptions(max_instructions=100_000_000))
+
+
+def test_a_huge_table_hits_the_memory_cap_within_a_second(tmp_path):
+    start = time.perf_counter()
+    refused(tmp_path, "local t = {}\nfor i = 1, 1e9 do t[i] = string.rep('x', 1000) .. i end\n",
+            "spec.lua", "memory limit of 64 MiB")
+    assert time.perf_counter() - start < 1.0
+
+
+def test_a_huge_string_hits_the_memory_cap_which_is_configurable(tmp_path):
+    refused(tmp_path, "local s = string.rep('x', 2^25)\n", "memory limit of 8 MiB",
+            options=LuaOptions(max_memory=8 * 2**20))
+    run(tmp_path, "local s = string.rep('x', 2^20)\n", LuaOptions(max_memory=8 * 2**20))
+
+
+def test_print_goes_to_the_given_sink(tmp_path):
+    lines: list[str] = []
+    run(tmp_path, "print('hello', 1, nil)\nprint(ctx)\n", LuaOptions(print_sink=lines.append))
+    assert lines[0] == "hello\t1\tnil"
+    assert lines[1].startswith("Context")
