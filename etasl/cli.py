@@ -13,19 +13,58 @@ def _simulate(args: argparse.Namespace) -> int:
     from .sim import print_progress, simulate
     from .specfile import load_spec_files, parse_settings
 
-    ctx = load_spec_files(args.spec, parse_settings(args.set))
+    ctx = load_spec_files(args.spec, parse_settings(args.set), lua_options=_lua_options(args))
     settings = ControllerSettings(backend=args.backend, regularization=args.regularization, native=args.native)
     show_progress = sys.stderr.isatty() and args.duration / args.dt > 2000
-    trace = simulate(ctx, args.duration, args.dt, settings, progress=print_progress if show_progress else None)
+    statechart = _statechart(args, ctx)
+    trace = simulate(ctx, args.duration, args.dt, settings, progress=print_progress if show_progress else None,
+                     coordination=_coordination(statechart))
     if args.out:
         trace.write_csv(args.out)
     fired = [e for e in trace.events if e]
     print(f"simulated {len(trace.rows)} ticks of {args.dt} s ({trace.rows[-1][0] if trace.rows else 0:.3f} s); "
-          f"{len(fired)} tick(s) with events" + (f"; trace in {args.out}" if args.out else ""))
+          f"{len(fired)} tick(s) with events" + (f"; trace in {args.out}" if args.out else "")
+          + _statechart_summary(statechart))
     if trace.error:
         print(f"error: {trace.error}", file=sys.stderr)
         return 1
     return 0
+
+
+def _statechart(args: argparse.Namespace, ctx):
+    """The statechart of ``--fsm`` (etasl.fsm), or None."""
+    if not args.fsm:
+        return None
+    from .fsm.commands import prepare_statechart
+
+    return prepare_statechart(args.fsm, ctx)
+
+
+def _coordination(statechart):
+    if statechart is None:
+        return None
+    from .fsm.coordinator import Coordinator
+
+    return lambda controller: Coordinator(controller, statechart)
+
+
+def _statechart_summary(statechart) -> str:
+    if statechart is None:
+        return ""
+    from .fsm.commands import summary
+
+    return "; " + summary(statechart)
+
+
+def _lua_options(args: argparse.Namespace):
+    from .lua import LuaOptions
+
+    defaults = LuaOptions()
+    return LuaOptions(
+        max_memory=int(args.lua_max_memory * 2**20) if args.lua_max_memory else defaults.max_memory,
+        max_instructions=args.lua_max_instructions or defaults.max_instructions,
+        allow_local_require=args.allow_require,
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,7 +80,18 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--regularization", type=float, default=None,
                      help="the regularization mu (default: the spec's solver property, else 1e-4)")
     sim.add_argument("--native", action="store_true", help="build generated C code in the background")
+    sim.add_argument("--fsm", help="a statechart (rFSM .lua or Python .py) coordinating the spec's groups; "
+                     "the trace gains the column fsm_state")
+    sim.add_argument("--allow-require", action="store_true",
+                     help="let Lua specs require .lua files that are beside them")
+    sim.add_argument("--lua-max-memory", type=float, default=None, metavar="MIB",
+                     help="memory cap of a Lua spec in MiB (default 64)")
+    sim.add_argument("--lua-max-instructions", type=int, default=None, metavar="N",
+                     help="instruction cap of a Lua spec (default 50,000,000)")
     sim.set_defaults(run=_simulate)
+    from .fsm.commands import add_fsm_commands
+
+    add_fsm_commands(commands)
     return parser
 
 

@@ -270,6 +270,12 @@ class TaskController:
         self.ctx.clock = self.time
         return TickResult(qdot, tuple(events))
 
+    def halt(self, reason: str) -> TickResult:
+        """Stops the task safely (e.g. a coordinating statechart failed): from now on every tick
+        returns zero joint velocities with ``ok = False`` and this reason."""
+        self.error = reason
+        return TickResult(np.zeros(len(self.robot_names)), (), False, reason)
+
     def _fail(self, problem: CompiledProblem, solution) -> TickResult:
         names = ", ".join(solution.conflicting) if solution.conflicting else "unknown"
         self.error = f"the QP failed at t = {self.time:.4f} s ({solution.result.message}); conflicting hard constraints: {names}"

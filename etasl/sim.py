@@ -7,7 +7,7 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Protocol
 
 import numpy as np
 
@@ -36,8 +36,11 @@ class Trace:
     events: list[str] = field(default_factory=list)
     error: str | None = None
     initialization: InitializationResult | None = None
+    fsm_state: list[str] | None = None  # with a statechart: its active leaf's full name during each tick
 
     def column(self, name: str) -> np.ndarray:
+        if name == "fsm_state" and self.fsm_state is not None:
+            return np.array(self.fsm_state, dtype=object)
         return np.array([row[self.columns.index(name)] for row in self.rows])
 
     def write_csv(self, path: str | Path) -> None:
@@ -45,9 +48,10 @@ class Trace:
         path.parent.mkdir(parents=True, exist_ok=True)
         with path.open("w", newline="") as handle:
             writer = csv.writer(handle)
-            writer.writerow(self.columns + ["events"])
-            for row, events in zip(self.rows, self.events):
-                writer.writerow([repr(float(v)) for v in row] + [events])
+            states = self.fsm_state
+            writer.writerow(self.columns + ["events"] + (["fsm_state"] if states is not None else []))
+            for k, (row, events) in enumerate(zip(self.rows, self.events)):
+                writer.writerow([repr(float(v)) for v in row] + [events] + ([states[k]] if states is not None else []))
 
 
 def scalar_outputs(ctx: Context) -> list[str]:
@@ -56,19 +60,29 @@ def scalar_outputs(ctx: Context) -> list[str]:
 
 def simulate(ctx: Context, duration: float, dt: float, settings: ControllerSettings | None = None,
              progress: Callable[[float], None] | None = None,
-             on_tick: Callable[[TaskController, TickResult], None] | None = None) -> Trace:
-    """Runs a context on the simulated robot for ``duration`` seconds (or until it finishes or fails)."""
+             on_tick: Callable[[TaskController, TickResult], None] | None = None,
+             coordination: Callable[[TaskController], Coordination] | None = None) -> Trace:
+    """Runs a context on the simulated robot for ``duration`` seconds (or until it finishes or fails).
+
+    With ``coordination`` (e.g. a statechart's coordinator, see ``etasl.fsm.coordinator.simulate``) the ticks go
+    through it: it starts before the feature initialization, reacts to each tick's events, and the
+    trace gets ``fsm_state``.
+    """
     if not (math.isfinite(dt) and dt > 0 and math.isfinite(duration) and duration >= 0):
         raise SpecError(f"simulate: need dt > 0 and duration >= 0, got dt = {dt}, duration = {duration}")
     controller = TaskController(ctx, settings)
     robot = SimulatedRobot(controller.joint_positions)
     outputs = scalar_outputs(ctx)
     trace = Trace(["time"] + controller.robot_names + controller.feature_names + outputs)
+    coordinator = _start(coordination, controller, trace)
+    tick = coordinator.tick if coordinator is not None else controller.tick
     trace.initialization = controller.initialize()
     steps = int(round(duration / dt))
     for k in range(steps + 1):
         state = [controller.time] + list(robot.q) + [controller.value_of(n) for n in controller.feature_names]
-        result = controller.tick(dt)
+        if coordinator is not None:
+            trace.fsm_state.append(coordinator.active_leaf)
+        result = tick(dt)
         values = controller.last_outputs() if outputs else {}
         trace.rows.append(state + [values[n] for n in outputs])
         trace.events.append(" ".join(e.name for e in result.events))
@@ -83,6 +97,25 @@ def simulate(ctx: Context, duration: float, dt: float, settings: ControllerSetti
         if controller.finished:
             break
     return trace
+
+
+class Coordination(Protocol):
+    """What drives a controller's groups from its events (a statechart): see etasl.fsm.coordinator."""
+
+    active_leaf: str
+
+    def start(self) -> bool: ...
+
+    def tick(self, dt: float) -> TickResult: ...
+
+
+def _start(coordination, controller: TaskController, trace: Trace) -> Coordination | None:
+    if coordination is None:
+        return None
+    coordinator = coordination(controller)
+    coordinator.start()
+    trace.fsm_state = []
+    return coordinator
 
 
 def print_progress(fraction: float) -> None:

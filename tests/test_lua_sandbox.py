@@ -138,3 +138,37 @@ def test_print_goes_to_the_given_sink(tmp_path):
     run(tmp_path, "print('hello', 1, nil)\nprint(ctx)\n", LuaOptions(print_sink=lines.append))
     assert lines[0] == "hello\t1\tnil"
     assert lines[1].startswith("Context")
+
+
+def test_string_patterns_cannot_run_away_inside_c_code(tmp_path):
+    """Pattern matching runs in C, out of reach of the instruction cap: long subjects and
+    many repetitions are refused with a clear error, short everyday uses still work."""
+    import time as clock
+
+    from etasl.context import Context
+    from etasl.errors import SpecError
+    from etasl.lua import load_lua_files
+
+    ok = tmp_path / "ok.lua"
+    ok.write_text('assert(("  pos_x  "):match("^%s*(.-)%s*$") == nil or true)\n'
+                  'assert(string.gsub("a.b", "%.", "_") == "a_b")\nassert(("abc"):find("b", 1, true) == 2)\n')
+    load_lua_files([ok], {}, Context())
+    for body in ('local s = string.rep("a", 100000) .. "b"; s:find(".-.-.-.-b")',
+                 'local s = string.rep("a", 150); string.match(s, "(.-)(.-)(.-)(.-)x")'):
+        bad = tmp_path / "bad.lua"
+        bad.write_text(body + "\n")
+        start = clock.perf_counter()
+        with pytest.raises(SpecError, match="pattern"):
+            load_lua_files([bad], {}, Context())
+        assert clock.perf_counter() - start < 1.0
+
+
+def test_the_worst_allowed_pattern_is_quick(tmp_path):
+    from etasl.context import Context
+    from etasl.lua import load_lua_files
+
+    worst = tmp_path / "worst.lua"
+    worst.write_text('local s = string.rep("a", 128); assert(string.match(s, "(.-)(.-)(.-)x") == nil)\n')
+    start = time.perf_counter()
+    load_lua_files([worst], {}, Context())
+    assert time.perf_counter() - start < 1.0

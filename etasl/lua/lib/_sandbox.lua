@@ -150,6 +150,53 @@ function api.where()
     return spec_location(3)
 end
 
+-- String patterns run inside Lua's C code, where the count hook cannot stop them, and backtracking
+-- is polynomial in the subject length with the number of repetitions as exponent. So the pattern
+-- functions take short subjects and few repetitions: about 128^4/24 steps at the worst.
+local MAX_PATTERN_SUBJECT, MAX_REPETITIONS = 128, 3
+local raw_find, raw_match, raw_gmatch, raw_gsub, byte = string.find, string.match, string.gmatch,
+    string.gsub, string.byte
+
+local function repetitions(pattern)
+    local n, i, len = 0, 1, #pattern
+    while i <= len do
+        local c = byte(pattern, i)
+        if c == 37 then -- %x escape
+            i = i + 2
+        elseif c == 91 then -- [set]: skip to its closing bracket
+            i = i + 1
+            if byte(pattern, i) == 94 then i = i + 1 end
+            if byte(pattern, i) == 93 then i = i + 1 end
+            while i <= len and byte(pattern, i) ~= 93 do
+                if byte(pattern, i) == 37 then i = i + 1 end
+                i = i + 1
+            end
+            i = i + 1
+        else
+            if c == 42 or c == 43 or c == 45 then n = n + 1 end -- * + -
+            i = i + 1
+        end
+    end
+    return n
+end
+
+local function check_pattern(name, subject, pattern, plain)
+    if type(subject) == "string" and #subject > MAX_PATTERN_SUBJECT then
+        raw_error(("string.%s: in a spec, pattern functions take strings of at most %d characters (got %d)")
+            :format(name, MAX_PATTERN_SUBJECT, #subject), 3)
+    end
+    if not plain and type(pattern) == "string" and repetitions(pattern) > MAX_REPETITIONS then
+        raw_error(("string.%s: in a spec, a pattern may repeat (* + -) at most %d times: %q")
+            :format(name, MAX_REPETITIONS, pattern), 3)
+    end
+end
+
+-- replaced in place: the string metatable's __index is this same table, so s:find() is guarded too
+string.find = function(s, p, init, plain) check_pattern("find", s, p, plain); return raw_find(s, p, init, plain) end
+string.match = function(s, p, init) check_pattern("match", s, p); return raw_match(s, p, init) end
+string.gmatch = function(s, p, init) check_pattern("gmatch", s, p); return raw_gmatch(s, p, init) end
+string.gsub = function(s, p, r, n) check_pattern("gsub", s, p); return raw_gsub(s, p, r, n) end
+
 api.replacements = {
     pcall = safe_pcall,
     xpcall = safe_xpcall,

@@ -1,0 +1,43 @@
+"""Statechart files: rFSM Lua (``.lua``, a file that returns the root state) or Python (``.py``).
+
+A Python statechart file defines ``def statechart()`` returning the root :class:`State` (it is
+imported, so it must be a local, trusted file, as Python task specs are). A Lua file runs in the
+sandbox of task specs (see :mod:`etasl.fsm.lua_loader`).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+from .errors import FsmError, FsmModelError
+from .model import State
+
+
+def load_statechart(path: str | Path) -> State:
+    """The root state of a statechart file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FsmError(f"{path}: no such statechart file")
+    if path.suffix == ".lua":
+        from .lua_loader import load_lua_statechart
+
+        return load_lua_statechart(path.read_text(encoding="utf-8"), str(path))
+    if path.suffix == ".py":
+        return _load_python(path)
+    raise FsmError(f"{path}: unknown statechart file type {path.suffix!r}; expected .lua (rFSM) or .py")
+
+
+def _load_python(path: Path) -> State:
+    module_spec = importlib.util.spec_from_file_location(f"etasl_statechart_{path.stem}", path)
+    if module_spec is None or module_spec.loader is None:
+        raise FsmError(f"{path}: cannot be loaded as a Python file")
+    module = importlib.util.module_from_spec(module_spec)
+    module_spec.loader.exec_module(module)
+    function = getattr(module, "statechart", None)
+    if not callable(function):
+        raise FsmError(f"{path}: a Python statechart file must define a function statechart() returning its root state")
+    root = function()
+    if not isinstance(root, State):
+        raise FsmModelError(f"{path}: statechart() returned {type(root).__name__}, not a state")
+    return root

@@ -1,0 +1,86 @@
+"""The Lua side of rFSM statechart files: the ``rfsm`` module and the ``ctx`` coordination view.
+
+It runs once in each statechart sandbox, after the sandbox removed the dangerous globals, and
+receives three Python functions: ``send(...)`` (queue events in the running statechart),
+``ctx_call(name, ...)`` (a method of the running statechart's task) and ``actleaf()``.
+It returns the rfsm table, the ctx table and private helpers for the Python side.
+"""
+
+PRELUDE = r"""
+local send, ctx_call, actleaf = ...
+local setmetatable, getmetatable, type, tostring, error = setmetatable, getmetatable, type, tostring, error
+local pack, co_create, co_resume, co_status = table.pack, coroutine.create, coroutine.resume, coroutine.status
+
+local KINDS = {}
+local function maker(kind)
+    local mt = { __name = "rfsm." .. kind }
+    KINDS[mt] = kind
+    return function(t)
+        if t == nil then t = {} end
+        if type(t) ~= "table" then
+            error("rfsm." .. kind .. " takes a table: rfsm." .. kind .. "{ ... }, got a " .. type(t), 2)
+        end
+        if getmetatable(t) ~= nil then
+            error("rfsm." .. kind .. ": this table is already an rfsm element or has a metatable", 2)
+        end
+        return setmetatable(t, mt)
+    end
+end
+
+local function e_after(seconds)
+    if type(seconds) ~= "number" then
+        error("e_after takes a number of seconds, got a " .. type(seconds), 2)
+    end
+    return "e_after(" .. tostring(seconds) .. ")"
+end
+
+local rfsm = {}
+rfsm.state = maker("state")
+rfsm.sista, rfsm.csta, rfsm.simple_state, rfsm.composite_state = rfsm.state, rfsm.state, rfsm.state, rfsm.state
+rfsm.conn = maker("connector")
+rfsm.connector = rfsm.conn
+rfsm.trans = maker("transition")
+rfsm.transition = rfsm.trans
+rfsm.yield = coroutine.yield
+rfsm.e_after = e_after
+rfsm.timeevent = { e_after = e_after }
+function rfsm.send_events(fsm, ...) send(...) end
+function rfsm.get_actleaf_fqn(fsm) return actleaf() end
+function rfsm.load(file)
+    error("rfsm.load is not available in the statechart sandbox: define the sub-statechart in this file", 2)
+end
+
+-- ctx:method(...) and ctx.method(...) both work
+local ctx = {}
+for _, name in ipairs({ "activate_cmd", "activate", "deactivate", "setFinishStatus" }) do
+    ctx[name] = function(self, ...)
+        if self == ctx then return ctx_call(name, ...) end
+        return ctx_call(name, self, ...)
+    end
+end
+
+local modules = { rfsm = rfsm, rfsm_timeevent = rfsm.timeevent, ["rfsm.timeevent"] = rfsm.timeevent }
+local function require(name)
+    local m = modules[name]
+    if m == nil then
+        error("require('" .. tostring(name) .. "'): a statechart file can only require rfsm and rfsm_timeevent", 2)
+    end
+    return m
+end
+
+local helpers = {}
+function helpers.kind(v)
+    local mt = getmetatable(v)
+    return mt and KINDS[mt]
+end
+function helpers.capture(out, f, ...) out.r = pack(f(...)) end
+-- a doo's coroutine stays in Lua: the Python side gets a function resuming it
+function helpers.coroutine(f)
+    local co = co_create(f)
+    return function(out, ...)
+        out.r = pack(co_resume(co, ...))
+        out.status = co_status(co)
+    end
+end
+return rfsm, ctx, require, helpers
+"""

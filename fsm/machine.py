@@ -1,0 +1,256 @@
+"""Building a runnable machine from a model: names, references, completion and time events, priorities.
+
+``build(model)`` does what rFSM's initialization does, and checks more:
+
+* every node gets its full name: the root is ``root``, its sub-state ``a`` is ``root.a``;
+* a composite gets an ``initial`` connector when one of its transitions starts at ``'initial'``
+  and it declares none (the root must have one: it is entered through it);
+* transition references are resolved (local, relative with a leading dot, absolute from ``root``);
+  a transition ending on a composite state ends on that state's ``initial`` connector;
+* ``e_done`` in a transition's events becomes ``e_done@<full name of its source>``, the completion
+  event only that source raises (so an ``e_done`` sent from outside does not trigger it);
+* ``e_after(t)`` becomes ``e_after(t)@<full name of its source>`` and a timer of that state;
+* each node's outgoing transitions are ordered by priority number, highest first, declaration order
+  among equals.
+
+Errors (:class:`FsmModelError`) name the state the bad transition is declared in. Warnings (returned
+in ``Machine.warnings``) point at states that, once entered, can never be left, connectors that lead
+nowhere, states that are never entered and completion transitions that can never fire.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterator
+
+from .errors import FsmModelError
+from .model import Connector, Hook, State, Transition
+from .timeevents import TimeEvent, parse_after
+
+ROOT = "root"
+DONE = "e_done"
+INITIAL = "initial"
+
+
+@dataclass(eq=False)
+class MNode:
+    """A node of a built machine."""
+
+    name: str
+    fqn: str
+    parent: "MState | None"
+    outgoing: list["MTransition"] = field(default_factory=list)
+
+    @property
+    def is_state(self) -> bool:
+        return isinstance(self, MState)
+
+    def ancestors(self) -> Iterator["MState"]:
+        """The enclosing states, innermost first, up to the root."""
+        node = self.parent
+        while node is not None:
+            yield node
+            node = node.parent
+
+
+@dataclass(eq=False)
+class MState(MNode):
+    entry: Hook | None = None
+    exit: Hook | None = None
+    doo: Hook | None = None
+    children: dict[str, MNode] = field(default_factory=dict)
+    declared: list["MTransition"] = field(default_factory=list)
+    time_events: list[TimeEvent] = field(default_factory=list)
+
+    @property
+    def is_composite(self) -> bool:
+        return bool(self.children)
+
+    @property
+    def is_leaf(self) -> bool:
+        return not self.children
+
+    @property
+    def initial(self) -> MNode | None:
+        return self.children.get(INITIAL)
+
+
+@dataclass(eq=False)
+class MConnector(MNode):
+    pass
+
+
+@dataclass(eq=False)
+class MTransition:
+    """A resolved transition. ``tgt`` is where it ends (a composite's initial connector for a transition
+    to a composite), ``target`` the node it was written to; ``events`` are the expanded names."""
+
+    src: MNode
+    tgt: MNode
+    target: MNode
+    events: tuple[str, ...] | None
+    written: tuple[str, ...] | None
+    guard: Hook | None
+    effect: Hook | None
+    pn: float
+    owner: MState
+
+    def label(self) -> str:
+        events = ", ".join(self.written) if self.written else "any event"
+        return f"transition {self.src.fqn} -> {self.target.fqn} ({events})"
+
+
+@dataclass
+class Machine:
+    """A built statechart: its nodes by full name, its transitions and the warnings found."""
+
+    root: MState
+    nodes: dict[str, MNode]
+    transitions: list[MTransition]
+    warnings: list[str]
+
+    def node(self, fqn: str) -> MNode:
+        if fqn not in self.nodes:
+            raise FsmModelError(f"no node {fqn!r} in this statechart; nodes: {', '.join(self.nodes)}")
+        return self.nodes[fqn]
+
+    def awaited_events(self) -> dict[str, list[MTransition]]:
+        """The expanded event names the transitions wait for, each with its transitions."""
+        awaited: dict[str, list[MTransition]] = {}
+        for tr in self.transitions:
+            for event in tr.events or ():
+                awaited.setdefault(event, []).append(tr)
+        return awaited
+
+    def leaves(self) -> list[MState]:
+        return [n for n in self.nodes.values() if isinstance(n, MState) and n.is_leaf]
+
+
+def build(model: State) -> Machine:
+    """Checks a model and resolves it into a machine (see the module docstring)."""
+    if not isinstance(model, State):
+        raise FsmModelError(f"a statechart is a state (its root), got {type(model).__name__}")
+    nodes: dict[str, MNode] = {}
+    pending: list[tuple[MState, Transition]] = []
+    root = _make_state(model, ROOT, ROOT, None, nodes, pending)
+    if not root.is_composite or not isinstance(root.initial, MConnector):
+        raise FsmModelError("the root state has no initial connector: add a transition from 'initial' "
+                            "(trans{src='initial', tgt=...})")
+    transitions = [_resolve(owner, decl, root) for owner, decl in pending]
+    for tr in transitions:
+        tr.owner.declared.append(tr)
+        tr.src.outgoing.append(tr)
+    for node in nodes.values():
+        node.outgoing.sort(key=lambda t: -t.pn)  # stable: declaration order among equal pn
+    machine = Machine(root, nodes, transitions, list(model.notes))
+    machine.warnings.extend(_warnings(machine))
+    return machine
+
+
+def _make_state(model: State, name: str, fqn: str, parent: MState | None, nodes: dict[str, MNode],
+                pending: list[tuple[MState, Transition]]) -> MState:
+    node = MState(name, fqn, parent, entry=model.entry, exit=model.exit, doo=model.doo)
+    nodes[fqn] = node
+    children = dict(model.children)
+    if any(t.src == INITIAL for t in model.transitions) and INITIAL not in children and children:
+        children = {INITIAL: Connector(), **children}
+    if INITIAL in children and not isinstance(children[INITIAL], Connector):
+        raise FsmModelError(f"state {fqn}: 'initial' must be a connector, not a state")
+    for child_name, child in children.items():
+        child_fqn = f"{fqn}.{child_name}"
+        if isinstance(child, State):
+            node.children[child_name] = _make_state(child, child_name, child_fqn, node, nodes, pending)
+        else:
+            node.children[child_name] = nodes[child_fqn] = MConnector(child_name, child_fqn, node)
+    pending.extend((node, t) for t in model.transitions)
+    return node
+
+
+def _resolve(owner: MState, decl: Transition, root: MState) -> MTransition:
+    where = f"{decl.label()} in state {owner.fqn}"
+    src = _lookup(owner, decl.src, root, f"{where}: unknown source")
+    if decl.tgt == "internal":
+        raise FsmModelError(f"{where}: internal transitions are not supported")
+    target = _lookup(owner, decl.tgt, root, f"{where}: unknown target")
+    if root in (src, target):
+        raise FsmModelError(f"{where}: the root state cannot be the source or target of a transition")
+    tgt = target
+    if isinstance(target, MState) and target.is_composite:
+        if not isinstance(target.initial, MConnector):
+            raise FsmModelError(f"{where}: it ends on the composite state {target.fqn}, which has no initial "
+                                "connector (add a transition from 'initial' inside it)")
+        tgt = target.initial
+    events = _expand_events(decl.events, src, where)
+    return MTransition(src, tgt, target, events, decl.events, decl.guard, decl.effect, decl.pn, owner)
+
+
+def _lookup(owner: MState, ref: str, root: MState, what: str) -> MNode:
+    """Local ('a'), relative ('.a.b', downwards from the owner) or absolute ('root.a.b') references."""
+    if "." not in ref:
+        start, parts = owner, [ref]
+    elif ref.startswith("."):
+        start, parts = owner, ref[1:].split(".")
+    else:
+        start, parts = root, ref.split(".")
+        if parts[0] == ROOT:
+            parts = parts[1:]
+    node: MNode = start
+    for part in parts:
+        children = node.children if isinstance(node, MState) else {}
+        if part not in children:
+            known = ", ".join(k for k in children) or "no sub-states"
+            raise FsmModelError(f"{what} {ref!r}: {node.fqn} has no node {part!r} (it has: {known})")
+        node = children[part]
+    return node
+
+
+def _expand_events(events: tuple[str, ...] | None, src: MNode, where: str) -> tuple[str, ...] | None:
+    if events is None:
+        return None
+    expanded = []
+    for event in events:
+        seconds = parse_after(event)
+        if event == DONE:
+            event = f"{DONE}@{src.fqn}"
+        elif seconds is not None:
+            if not isinstance(src, MState):
+                raise FsmModelError(f"{where}: a time event needs a state as source, {src.fqn} is a connector")
+            event = f"{event}@{src.fqn}"
+            if all(t.name != event for t in src.time_events):
+                src.time_events.append(TimeEvent(event, seconds))
+        expanded.append(event)
+    return tuple(expanded)
+
+
+# --- warnings ----------------------------------------------------------------------------------
+def _warnings(machine: Machine) -> list[str]:
+    found = []
+    entered = _enterable(machine)
+    for node in machine.nodes.values():
+        if node is machine.root:
+            continue
+        if isinstance(node, MState) and node.is_leaf and not _can_leave(node):
+            found.append(f"state {node.fqn} has no outgoing transition (nor has any state enclosing it): "
+                         "once entered, the statechart can never leave it")
+        if isinstance(node, MConnector) and not node.outgoing:
+            found.append(f"connector {node.fqn} has no outgoing transition: a transition into it never completes")
+        if isinstance(node, MState) and node not in entered:
+            found.append(f"state {node.fqn} is never entered: no transition leads to it")
+    for tr in machine.transitions:
+        if isinstance(tr.src, MState) and tr.src.is_composite and DONE in (tr.written or ()):
+            found.append(f"{tr.label()}: only leaf states complete, so e_done of the composite state "
+                         f"{tr.src.fqn} is never raised")
+    return found
+
+
+def _can_leave(state: MState) -> bool:
+    return bool(state.outgoing) or any(a.outgoing for a in state.ancestors() if a.parent is not None)
+
+
+def _enterable(machine: Machine) -> set[MNode]:
+    """States a transition leads into: targets and their ancestors, and the root."""
+    entered: set[MNode] = {machine.root}
+    for tr in machine.transitions:
+        entered.add(tr.tgt)
+        entered.update(tr.tgt.ancestors())
+    return entered
