@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from .context import Context
+from .errors import SpecError
 from .expr.types import Frame
 from .robot import UrdfExpr
 from .tasklib import Capsule, LinkPair
@@ -25,6 +26,8 @@ PR2_START = {
     "l_wrist_roll_joint": 0.0, "r_wrist_roll_joint": 0.0,
     "head_pan_joint": 0.0, "head_tilt_joint": 0.5,
 }
+
+OUTPUTS = (None, "matlab", "csv", "trace")
 
 _LINKS = {
     "leftarm": "l_gripper_tool_frame", "rightarm": "r_gripper_tool_frame",
@@ -60,9 +63,11 @@ def _capsules(f: dict[str, Frame], side: str) -> list[tuple[str, Capsule]]:
 def Robot_bimanual(context: Context, velscale: float = 1.0, output: str | None = None) -> BimanualRobot:
     """The PR2 with its joint variables, position limits (hard) and velocity limits (scaled by velscale).
 
-    ``output`` is accepted for the seed's spec (it chose a file format for logs); traces are written
-    by ``etasl simulate`` instead.
+    ``output`` asks for the joints in the run's log (the seed's "matlab"): every run's trace has a
+    column per robot joint, so "matlab", "csv" and "trace" all mean that; other values are refused.
     """
+    if output not in OUTPUTS:
+        raise SpecError(f"Robot_bimanual: output = {output!r}; valid: {', '.join(repr(o) for o in OUTPUTS)}")
     urdf = UrdfExpr(K_limits=4.0, velocity_scale=velscale)
     urdf.readFromFile("pr2")
     for key, link in _LINKS.items():
