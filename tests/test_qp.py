@@ -311,3 +311,101 @@ def test_shape_mismatch_is_an_error(rng: np.random.Generator) -> None:
         make_backend("daqp").solve(qp.H, qp.g, qp.A, qp.lbA[:-1], qp.ubA, qp.lb, qp.ub)
     with pytest.raises(ValueError, match="A"):
         make_backend("piqp").solve(qp.H, qp.g, qp.A.T, qp.lbA, qp.ubA, qp.lb, qp.ub)
+
+
+# --- solve_stacked: the controller's fast path (DAQP's own, the default one for PIQP) -------------
+
+def stacked(qp: QP) -> tuple[np.ndarray, ...]:
+    """(H, g, A, lower, upper) with the bounds stacked as [lb; lbA] and [ub; ubA]."""
+    return qp.H, qp.g, qp.A, np.r_[qp.lb, qp.lbA], np.r_[qp.ub, qp.ubA]
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_solve_stacked_matches_solve(name: str, rng: np.random.Generator) -> None:
+    fast, reference = make_backend(name), make_backend(name)
+    for n_eq in (1, 2, 1, 3):  # equality rows, one- and two-sided rows, infinite bounds
+        qp = mixed_qp(rng, n_eq=n_eq)
+        result = fast.solve_stacked(*stacked(qp))
+        expected = reference.solve(*qp.args())
+        assert result.ok and expected.ok, (result.message, expected.message)
+        np.testing.assert_allclose(result.x, expected.x, rtol=0, atol=1e-8)
+        assert_optimal(qp, result.x, expected.x)
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_solve_stacked_with_controller_buffers(name: str, rng: np.random.Generator) -> None:
+    """Fortran-ordered views of one buffer, overwritten in place each tick, as the controller has them."""
+    backend = make_backend(name)
+    first = mixed_qp(rng)
+    n, m = first.g.size, first.lbA.size
+    buffer = np.zeros(n * n + n + m * n + 2 * (n + m))
+    sizes = np.cumsum([0, n * n, n, m * n, n + m, n + m])
+    H, g, A, lower, upper = (buffer[a:b] for a, b in zip(sizes[:-1], sizes[1:]))
+    H, A = H.reshape((n, n), order="F"), A.reshape((m, n), order="F")
+    for _ in range(3):
+        qp = mixed_qp(rng)
+        for view, value in zip((H, g, A, lower, upper), stacked(qp)):
+            view[...] = value
+        result = backend.solve_stacked(H, g, A, lower, upper)
+        assert result.ok, result.message
+        assert_optimal(qp, result.x, slsqp_solution(qp))
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_solve_stacked_infeasible_gives_zero_and_recovers(name: str, rng: np.random.Generator) -> None:
+    backend = make_backend(name)
+    qp, _ = conflicting_qp(rng)
+    result = backend.solve_stacked(*stacked(qp))
+    assert result.status is QPStatus.INFEASIBLE and not result.ok
+    assert np.array_equal(result.x, np.zeros(qp.g.size))
+    feasible = replace(qp, lbA=np.full(qp.lbA.size, -10.0), ubA=np.full(qp.ubA.size, 10.0))
+    result = backend.solve_stacked(*stacked(feasible))
+    assert result.ok, result.message
+    assert_optimal(feasible, result.x, slsqp_solution(feasible))
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_solve_stacked_equality_pattern_change(name: str, rng: np.random.Generator) -> None:
+    """Same dimensions, other rows become equalities (or none is): the solver must not keep the old pattern."""
+    backend = make_backend(name)
+    qp = mixed_qp(rng, n_eq=1)
+    assert backend.solve_stacked(*stacked(qp)).ok
+    for n_eq in (3, 0, 2, 2):
+        qp = mixed_qp(rng, n_eq=n_eq)
+        result = backend.solve_stacked(*stacked(qp))
+        assert result.ok, result.message
+        equality = qp.lbA == qp.ubA
+        assert np.all(np.abs(qp.A[equality] @ result.x - qp.lbA[equality]) <= EQUALITY_TOL)
+        assert_optimal(qp, result.x, slsqp_solution(qp))
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_solve_stacked_without_general_rows(name: str, rng: np.random.Generator) -> None:
+    n = 4
+    H, g = spd(rng, n), 10 * rng.standard_normal(n)
+    qp = QP(H, g, np.zeros((0, n)), np.zeros(0), np.zeros(0), -np.ones(n), np.r_[np.ones(n - 1), np.inf])
+    result = make_backend(name).solve_stacked(*stacked(qp))
+    assert result.ok, result.message
+    assert_optimal(qp, result.x, slsqp_solution(qp))
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_solve_stacked_alternates_with_solve(name: str, rng: np.random.Generator) -> None:
+    """One backend used through both entry points keeps giving the optimum (no stale workspace)."""
+    backend = make_backend(name)
+    for k in range(4):
+        qp = mixed_qp(rng, n_eq=1 + k % 2)
+        result = backend.solve_stacked(*stacked(qp)) if k % 2 else backend.solve(*qp.args())
+        assert result.ok, result.message
+        assert_optimal(qp, result.x, slsqp_solution(qp))
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+@pytest.mark.parametrize("where", [0, 1, 2, 3])
+def test_solve_stacked_non_finite_input_fails_without_nan(name: str, where: int,
+                                                          rng: np.random.Generator) -> None:
+    data = [a.copy() for a in stacked(mixed_qp(rng))]
+    data[where].flat[1] = np.nan  # H, g, A or the lower bounds
+    result = make_backend(name).solve_stacked(*data)
+    assert result.status is QPStatus.FAILED
+    assert np.array_equal(result.x, np.zeros(data[1].size)) and result.message
