@@ -93,7 +93,9 @@ class TaskController:
         self.z = initial_state(ctx, self.layout)
         self._frozen: set[int] = set()
         self._problems: dict[frozenset[str], CompiledProblem] = {}
-        self._routes: dict[int, tuple[np.ndarray, ...]] = {}
+        self._routes: dict[int, tuple[np.ndarray | slice, ...]] = {}
+        self._current: CompiledProblem | None = None
+        self._current_version = -1
         self.native_threads: list = []
         self.native_errors: list[str] = []
         self._monitors = _MonitorState()
@@ -119,7 +121,7 @@ class TaskController:
 
     def set_joint_positions(self, q) -> None:
         q = np.asarray(q, dtype=float).reshape(-1)
-        if q.size != len(self.robot_names) or not np.all(np.isfinite(q)):
+        if q.size != len(self.robot_names) or not math.isfinite(q.sum()):
             raise SpecError(f"joint positions: need {len(self.robot_names)} finite values, got {q.size}")
         self.z[self._robot_slice] = q
 
@@ -163,7 +165,10 @@ class TaskController:
 
     def problem(self) -> CompiledProblem:
         """The compiled problem of the active group set (compiled once per set, then cached)."""
-        key = frozenset(self.ctx.groups.active)
+        groups = self.ctx.groups
+        if self._current is not None and self._current_version == groups.version:
+            return self._current
+        key = frozenset(groups.active)
         problem = self._problems.get(key)
         if problem is None:
             rows, monitors = self._active()
@@ -174,7 +179,8 @@ class TaskController:
             if self.settings.native:
                 self._build_native(problem)
             self.compilations += 1
-        self._freeze_initial_values()
+            self._freeze_initial_values()
+        self._current, self._current_version = problem, groups.version
         return problem
 
     def _build_native(self, problem: CompiledProblem) -> None:
@@ -186,12 +192,13 @@ class TaskController:
 
         self.native_threads.append(build_in_background(problem.function, done))
 
-    def _velocity_routes(self, problem: CompiledProblem) -> tuple[np.ndarray, ...]:
-        """Index arrays sending each solution entry to the robot velocities or the feature states."""
+    def _velocity_routes(self, problem: CompiledProblem) -> tuple[np.ndarray | slice, ...]:
+        """Indices sending each solution entry to the robot velocities or the feature states
+        (slices where they are contiguous, the usual case, as they are cheaper)."""
         positions = np.array([self.layout.index[c] for c in problem.columns], dtype=int)
         robot = positions < len(self.robot_names)
         columns = np.arange(len(problem.columns))
-        return columns[robot], positions[robot], columns[~robot], positions[~robot]
+        return tuple(_as_slice(a) for a in (columns[robot], positions[robot], columns[~robot], positions[~robot]))
 
     def _freeze_initial_values(self) -> None:
         """initial_value nodes take the value of their definition at their first evaluation."""
@@ -320,6 +327,13 @@ class TaskController:
     @property
     def finished(self) -> bool:
         return self.ctx.get_finish_status()
+
+
+def _as_slice(indices: np.ndarray) -> np.ndarray | slice:
+    """A slice for consecutive indices, else the index array itself."""
+    if indices.size and np.array_equal(indices, np.arange(indices[0], indices[0] + indices.size)):
+        return slice(int(indices[0]), int(indices[0]) + indices.size)
+    return indices if indices.size else slice(0, 0)
 
 
 def event_name(monitor: Monitor) -> str:

@@ -22,6 +22,7 @@ class Groups:
     known: list[str] = field(default_factory=lambda: [ROOT])
     stack: list[str] = field(default_factory=lambda: [ROOT])
     active: set[str] = field(default_factory=lambda: {ROOT})
+    version: int = 0  # counts changes of the active set, so users can cache per active set cheaply
 
     @property
     def current(self) -> str:
@@ -71,5 +72,7 @@ class Groups:
             else:
                 active.discard(self.resolve(name))
         deactivated = self.active - active
+        if active != self.active:
+            self.version += 1
         self.active = active
         return started & active, deactivated

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import abc
 import enum
+import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -261,10 +262,11 @@ class DaqpBackend(QPBackend):
     def solve_stacked(self, H: np.ndarray, g: np.ndarray, A: np.ndarray,
                       lower: np.ndarray, upper: np.ndarray) -> QPResult:
         n, m = g.shape[0], A.shape[0]
-        if not np.isfinite(H.sum() + g.sum() + A.sum()) or np.isnan(np.minimum(lower, upper)).any():
+        if not math.isfinite(H.sum() + g.sum() + A.sum()) or math.isnan(np.minimum(lower, upper).sum()):
             return self._failure(n, QPStatus.FAILED, 0, "non-finite entries in the QP data")
         equality = lower[n:] == upper[n:]
-        if self._model is None or self._fast_dims != (n, m) or not np.array_equal(equality, self._fast_equality):
+        same_pattern = self._fast_equality is not None and equality.tobytes() == self._fast_equality.tobytes()
+        if self._model is None or self._fast_dims != (n, m) or not same_pattern:
             self.reset()
             self._model = daqp.Model()
             self._model.settings = self._settings
@@ -278,8 +280,7 @@ class DaqpBackend(QPBackend):
             return self._failure(n, QPStatus.FAILED, 0, f"daqp setup/update exit flag {exitflag}")
         x, _, exitflag, info = self._model.solve()
         if exitflag > 0:
-            x = np.asarray(x, dtype=np.float64)
-            if np.isfinite(x).all():
+            if math.isfinite(x.sum()):  # x is a fresh float64 array from DAQP
                 return QPResult(x, QPStatus.SOLVED, int(info["iterations"]))
             return self._failure(n, QPStatus.FAILED, int(info["iterations"]), "daqp returned a non-finite solution")
         status = QPStatus.INFEASIBLE if exitflag == -1 else QPStatus.FAILED
