@@ -49,6 +49,13 @@ class Groups:
                 return candidate
         raise SpecError(f"unknown group {name!r}; known groups: {', '.join(self.known)}")
 
+    def restore(self, active) -> None:
+        """Sets the active set as a whole (restoring a stored state); every name must be known."""
+        names = {self.resolve(name) for name in active}
+        if names != self.active:
+            self.active = names
+            self.version += 1
+
     def apply(self, cmd: str) -> tuple[set[str], set[str]]:
         """Carries out an activate_cmd string; returns (the groups named with +, the groups deactivated).
 
