@@ -114,7 +114,8 @@ def test_ctx_and_time_are_globals_and_the_libraries_resolve(tmp_path):
     assert(type(CollisionConstraint) == "function" and type(Robot_bimanual) == "function")
     """)
     assert isinstance(ctx, Context)
-    assert set(LIBRARIES) == {"context", "geometric", "geometric3", "robot_definitions", "task_library"}
+    assert set(LIBRARIES) == {"context", "geometric", "geometric3", "robot_definitions", "task_library",
+                              "estimcontext"}
 
 
 def test_every_expression_function_is_a_global(tmp_path):

@@ -95,9 +95,10 @@ def test_wrapped_objects_do_not_reach_python(tmp_path):
 
 
 def test_an_endless_loop_fails_within_a_second(tmp_path):
-    start = time.perf_counter()
+    # CPU time of this process: what the caps bound, whatever else the machine is doing
+    start = time.process_time()
     text = refused(tmp_path, "require('context')\nwhile true do end\n", "spec.lua:2:", "instruction limit")
-    assert time.perf_counter() - start < 1.0
+    assert time.process_time() - start < 1.0
     assert "endless loop" in text
 
 
@@ -109,9 +110,9 @@ def test_an_endless_loop_fails_within_a_second(tmp_path):
     "local function f() return f() end\nwhile true do pcall(f) end",
 ])
 def test_catching_the_limit_does_not_escape_it(tmp_path, source):
-    start = time.perf_counter()
+    start = time.process_time()
     refused(tmp_path, source, "limit")
-    assert time.perf_counter() - start < 1.0
+    assert time.process_time() - start < 1.0
 
 
 def test_the_instruction_cap_is_configurable(tmp_path):
@@ -121,10 +122,10 @@ def test_the_instruction_cap_is_configurable(tmp_path):
 
 
 def test_a_huge_table_hits_the_memory_cap_within_a_second(tmp_path):
-    start = time.perf_counter()
+    start = time.process_time()
     refused(tmp_path, "local t = {}\nfor i = 1, 1e9 do t[i] = string.rep('x', 1000) .. i end\n",
             "spec.lua", "memory limit of 64 MiB")
-    assert time.perf_counter() - start < 1.0
+    assert time.process_time() - start < 1.0
 
 
 def test_a_huge_string_hits_the_memory_cap_which_is_configurable(tmp_path):
@@ -157,10 +158,10 @@ def test_string_patterns_cannot_run_away_inside_c_code(tmp_path):
                  'local s = string.rep("a", 150); string.match(s, "(.-)(.-)(.-)(.-)x")'):
         bad = tmp_path / "bad.lua"
         bad.write_text(body + "\n")
-        start = clock.perf_counter()
+        start = clock.process_time()
         with pytest.raises(SpecError, match="pattern"):
             load_lua_files([bad], {}, Context())
-        assert clock.perf_counter() - start < 1.0
+        assert clock.process_time() - start < 1.0
 
 
 def test_the_worst_allowed_pattern_is_quick(tmp_path):
@@ -169,6 +170,6 @@ def test_the_worst_allowed_pattern_is_quick(tmp_path):
 
     worst = tmp_path / "worst.lua"
     worst.write_text('local s = string.rep("a", 128); assert(string.match(s, "(.-)(.-)(.-)x") == nil)\n')
-    start = time.perf_counter()
+    start = time.process_time()
     load_lua_files([worst], {}, Context())
-    assert time.perf_counter() - start < 1.0
+    assert time.process_time() - start < 1.0

@@ -7,6 +7,8 @@ metatable of their tag. Errors are raised as ``SpecError``; the loader adds the 
 
 from __future__ import annotations
 
+from importlib import metadata
+
 from typing import Any, Callable
 
 import numpy as np
@@ -94,6 +96,7 @@ class Bridge:
         functions["deriv"] = _deriv
         functions["link_distance"] = _link_distance
         functions["robot_definitions.PR2_START"] = lambda: NamedValues(PR2_START)
+        functions.update(_extension_functions())
         return functions
 
     def _exported(self, name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -224,6 +227,22 @@ class Bridge:
     def unsupported(kind: str, name: str) -> None:
         reason = api.UNSUPPORTED.get(kind, {}).get(name, name)
         raise SpecError(f"{name} is part of the original eTaSL but not supported by etasl yet ({reason})")
+
+
+#: Entry points by which installed packages add the Python side of their Lua libraries (e.g. the
+#: estimators' ``require("estimcontext")``), named ``library.function``; loaded on first call, so the
+#: core names no package that extends it.
+EXTENSION_GROUP = "etasl.lua_functions"
+
+
+def _extension_functions() -> dict[str, Callable[..., Any]]:
+    def lazy(entry: metadata.EntryPoint) -> Callable[..., Any]:
+        def run(*args: Any) -> Any:
+            return entry.load()(*args)
+
+        return run
+
+    return {entry.name: lazy(entry) for entry in metadata.entry_points(group=EXTENSION_GROUP)}
 
 
 def _urdf_expr(dt: float | None = None, K_limits: float | None = None, velocity_scale: float | None = None) -> UrdfExpr:

@@ -21,7 +21,7 @@ from .bridge import Bridge
 from .diagnostics import SourceFiles, spec_error
 
 #: The Lua libraries shipped in etasl/lua/lib (files whose name starts with "_" are private).
-LIBRARIES = ("context", "geometric", "geometric3", "robot_definitions", "task_library")
+LIBRARIES = ("context", "geometric", "geometric3", "robot_definitions", "task_library", "estimcontext")
 
 #: Libraries of the original (or of Lua) that a spec may require but that etasl does not provide.
 NOT_AVAILABLE = {
@@ -175,6 +175,7 @@ LIBRARY_GLOBALS = {
                    "distance_line_plane", "distance_plane_plane"),
     "robot_definitions": ("Robot_bimanual", "PR2_START"),
     "task_library": ("CollisionConstraint", "desired_joint_positions", "link_distance"),
+    "estimcontext": ("Meas", "Estimator"),
 }
 _NIL_GLOBAL = re.compile(r"a nil value \(global '(\w+)'\)")
 
