@@ -92,6 +92,16 @@ def build_parser() -> argparse.ArgumentParser:
     from .fsm.commands import add_fsm_commands
 
     add_fsm_commands(commands)
+    # --- the controller service and its clients: serve, upload, activate, control, watch, status, ls ---
+    from .clients.cli import add_client_commands
+    from .service.cli import add_serve_command
+
+    add_serve_command(commands)
+    add_client_commands(commands)
+    # --- the estimator commands: calibrate, simulate-measurements (etasl.estimators.commands) ---
+    from .estimators.commands import add_commands as add_estimator_commands
+
+    add_estimator_commands(commands)
     return parser
 
 

@@ -1,0 +1,175 @@
+"""The client subcommands of ``etasl``: upload, activate, control, watch, status, ls."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from etasl.service.cli import add_network_arguments, network_from_args, rerun_target
+
+from .client import EtaslClient
+
+
+def _client(args: argparse.Namespace) -> EtaslClient:
+    return EtaslClient(network_from_args(args, serving=False), prefix=args.prefix, timeout=args.timeout)
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    add_network_arguments(parser, serving=False)
+    parser.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for a reply (default 10)")
+
+
+def _settings(args: argparse.Namespace) -> dict[str, Any]:
+    settings: dict[str, Any] = {}
+    for name in ("rate", "decimation", "robot", "fsm", "event_postfix", "backend", "regularization"):
+        value = getattr(args, name)
+        if value is not None:
+            settings[name] = value
+    if args.no_start:
+        settings["autostart"] = False
+    if args.driver_state_key or args.driver_command_key:
+        settings["driver"] = {"kind": "zenoh", "state_key": args.driver_state_key,
+                              "command_key": args.driver_command_key, "command": args.driver_command}
+    return settings
+
+
+def run_upload(args: argparse.Namespace) -> int:
+    from etasl.specfile import parse_settings
+
+    with _client(args) as client:
+        summary = client.upload(args.context, args.files, _settings(args), parse_settings(args.set),
+                                timeout=max(args.timeout, 120.0))
+    verb = "replaced" if summary.get("replaced") else "created"
+    print(f"context {args.context} {verb} (version {summary.get('version')}): {len(summary.get('robot_joints', []))} "
+          f"robot joint(s), {len(summary.get('features', []))} feature(s), {summary.get('rows')} constraint row(s), "
+          f"groups {', '.join(summary.get('groups', []))}; active {', '.join(summary.get('active', []))}")
+    for note in summary.get("notes", []) + summary.get("warnings", []):
+        print(f"  note: {note}")
+    return 0
+
+
+def run_activate(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        reply = client.activate(args.context, " ".join(args.cmd), wait=not args.no_wait)
+    if reply:
+        print(reply)
+    return 0
+
+
+def run_control(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        print(client.control(args.context, " ".join(args.command), timeout=max(args.timeout, 120.0)))
+    return 0
+
+
+def run_watch(args: argparse.Namespace) -> int:
+    from .watch import watch
+
+    values = [v for item in args.values for v in item.split(",") if v]
+    with _client(args) as client:
+        try:
+            watch(client, args.context, values, args.duration, args.interval, rerun_target(args.rerun))
+        except KeyboardInterrupt:
+            pass
+    return 0
+
+
+def run_status(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        statuses = {args.context: client.status(args.context)} if args.context else client.statuses()
+    if args.json:
+        print(json.dumps(statuses if not args.context else statuses[args.context], indent=2))
+        return 0
+    if not statuses:
+        print("no contexts")
+    for name, s in statuses.items():
+        print(describe_status(name, s))
+    return 0
+
+
+def describe_status(name: str, s: dict[str, Any]) -> str:
+    d = s.get("deadlines") or {}
+    error = d.get("period_error_us", {})
+    lines = [f"{name}: {s.get('status')} at {s.get('rate', 0):g} Hz, tick {s.get('tick', 0)}, t = {s.get('time', 0):.3f} s"
+             f"{' (restored)' if s.get('restored') else ''}",
+             f"  active: {' '.join(s.get('active', []))}",
+             f"  period error p50 {error.get('p50', 0):g} us, p99 {error.get('p99', 0):g} us, max {error.get('max', 0):g} us; "
+             f"missed {d.get('missed', 0)}; tick {d.get('compute_us', {}).get('mean', 0):g} us mean"]
+    fsm = s.get("fsm") or {}
+    if fsm.get("file"):
+        lines.append(f"  statechart {fsm['file']}: {fsm.get('state')}")
+    if s.get("error"):
+        lines.append(f"  error: {s['error']}")
+    return "\n".join(lines)
+
+
+def run_ls(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        contexts = client.contexts()
+    if args.json:
+        print(json.dumps(contexts, indent=2))
+        return 0
+    if not contexts:
+        print("no contexts")
+        return 0
+    print(f"{'CONTEXT':<20} {'STATUS':<22} {'RATE':>7} {'TICK':>9} {'TIME':>9}  ACTIVE")
+    for c in contexts:
+        print(f"{c['context']:<20} {str(c.get('status')):<22} {c.get('rate') or 0:>7g} {c.get('tick') or 0:>9} "
+              f"{c.get('time') or 0:>9.3f}  {' '.join(c.get('active') or [])}")
+    return 0
+
+
+def add_client_commands(commands: argparse._SubParsersAction) -> None:
+    up = commands.add_parser("upload", help="upload a spec to a running service (creates or replaces a context)")
+    up.add_argument("context", help="the context's name")
+    up.add_argument("files", nargs="+", help="task files (.lua, .json, or a local .py sent as a spec document), "
+                                             "statecharts (*.fsm.lua), robot descriptions (.urdf)")
+    up.add_argument("--rate", type=float, help="ticks per second (default 100, at most 1000)")
+    up.add_argument("--decimation", type=int, help="a state sample every N ticks (default 10)")
+    up.add_argument("--robot", help="the robot for dashboards: a robot name or an uploaded .urdf")
+    up.add_argument("--fsm", help="the uploaded statechart file to attach")
+    up.add_argument("--event-postfix", help="events are sent as name@POSTFIX")
+    up.add_argument("--backend", choices=("daqp", "piqp"), help="QP backend")
+    up.add_argument("--regularization", type=float, help="the regularization mu")
+    up.add_argument("--no-start", action="store_true", help="do not start ticking (control start does)")
+    up.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a parameter for the spec")
+    up.add_argument("--driver-state-key", help="a real robot: the key it publishes its joint state on")
+    up.add_argument("--driver-command-key", help="a real robot: the key it takes setpoints on")
+    up.add_argument("--driver-command", choices=("velocity", "position"), default="velocity")
+    _common(up)
+    up.set_defaults(run=run_upload)
+
+    act = commands.add_parser("activate", help="activate and deactivate groups of a context (+name -name -prefix*)")
+    act.add_argument("context")
+    act.add_argument("cmd", nargs="+", help="activate_cmd tokens, e.g. +global.going_to_pos1 -global.going_to_neutral")
+    act.add_argument("--no-wait", action="store_true", help="put the command without waiting for it to be applied")
+    _common(act)
+    act.set_defaults(run=run_activate)
+
+    ctl = commands.add_parser("control", help="start, stop, reset, fsm FILE|none, rate HZ, decimation N, delete")
+    ctl.add_argument("context")
+    ctl.add_argument("command", nargs="+")
+    _common(ctl)
+    ctl.set_defaults(run=run_control)
+
+    w = commands.add_parser("watch", help="print a context's events and selected values live")
+    w.add_argument("context", help="a context's name, or * for all")
+    w.add_argument("--values", action="append", default=[], metavar="NAME[,NAME...]",
+                   help="joints, features, outputs, constraint rows or monitors to print")
+    w.add_argument("--interval", type=float, default=0.1, help="seconds between value lines (default 0.1)")
+    w.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    w.add_argument("--rerun", nargs="*", metavar="TARGET", help="also stream to Rerun: spawn, web, grpc [URL], FILE.rrd")
+    _common(w)
+    w.set_defaults(run=run_watch)
+
+    st = commands.add_parser("status", help="the status of one context, or of all")
+    st.add_argument("context", nargs="?")
+    st.add_argument("--json", action="store_true")
+    _common(st)
+    st.set_defaults(run=run_status)
+
+    ls = commands.add_parser("ls", help="list the contexts of a service")
+    ls.add_argument("--json", action="store_true")
+    _common(ls)
+    ls.set_defaults(run=run_ls)

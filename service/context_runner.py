@@ -1,0 +1,385 @@
+"""One context at run time: its controller, its robot driver, optionally a statechart, and its rate loop.
+
+The rate loop runs on the monotonic clock: ticks are due on a grid of the period, shifted by the
+context's phase (the service spreads the phases of its contexts over the period); the loop sleeps until the
+deadline (optionally busy-waiting the last ``spin`` seconds), applies the commands that arrived
+since the last tick (so an activation received during one period is used by the next tick), then
+ticks. A tick that starts more than one period late counts as a missed deadline and the schedule is
+re-anchored (ticks are skipped, not bunched). Deadline statistics: see ``stats.DeadlineStats``.
+
+Hand-over without a jump: a context that replaces another (a new upload, a reset) is built and
+initialized while the old one keeps running, then starts from the old one's last joint positions
+(by joint name), so the robot's joint positions continue where they were.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from etasl.controller import ERROR_EVENT, ControllerSettings, TaskController
+from etasl.errors import SpecError
+from etasl.groups import ROOT
+
+from .diagnostics import Diagnostics
+from .drivers import TIMEOUT_EVENT, Driver, SimulatedDriver
+from .protocol import ControlCommand, InputValue, SpecFile
+from .settings import ContextSettings
+from .specs import build_context
+from .stats import DeadlineStats
+from .statechart import attach_statechart, find_statechart
+
+PUBLISHED_ACTIONS = ("event", "exit")
+PRECOMPILE_SECONDS = 10.0
+
+
+@dataclass
+class BuildRequest:
+    """What a worker builds: the files and settings, and where to start from."""
+
+    name: str
+    files: tuple[SpecFile, ...]
+    settings: ContextSettings
+    positions: dict[str, float] = field(default_factory=dict)  # joint positions to start from, by name
+    active: list[str] | None = None  # groups to restore (None: the spec's own initial groups)
+    running: bool = True
+    restored: bool = False
+
+
+@dataclass(frozen=True)
+class PublishedEvent:
+    name: str
+    time: float
+    tick: int
+    source: str = ""
+
+
+class ContextRuntime:
+    """A built context, ready to tick; not thread-safe: the loop thread is its only user."""
+
+    def __init__(self, request: BuildRequest):
+        self.name = request.name
+        self.files = request.files
+        self.settings = request.settings
+        self.ctx = build_context(request.files, request.settings.params, request.settings.fsm)
+        self.controller = TaskController(self.ctx, ControllerSettings(
+            backend=request.settings.backend, regularization=request.settings.regularization))
+        self.warnings: list[str] = []
+        self._set_positions(request.positions)
+        if request.active is not None and not request.settings.fsm:
+            self._restore_groups(request.active)
+        self.coordinator = None
+        if request.settings.fsm:
+            self._attach(request.settings.fsm)
+        self.controller.initialize()
+        self.diagnostics = Diagnostics(self.controller)
+        self.precompiled = self._precompile(PRECOMPILE_SECONDS)
+        self.driver: Driver | None = None
+        self.running = False
+        self.status = "built"
+        self.error = ""
+        self.tick_count = 0
+        self._driver_lost = False
+        self._last_velocities = np.zeros(len(self.controller.robot_names))
+
+    # --- building ------------------------------------------------------------------------------
+    def _set_positions(self, positions: dict[str, float]) -> None:
+        q = self.controller.joint_positions
+        for i, name in enumerate(self.controller.robot_names):
+            if name in positions and math.isfinite(positions[name]):
+                q[i] = positions[name]
+        self.controller.set_joint_positions(q)
+
+    def _restore_groups(self, active: list[str]) -> None:
+        known = [g for g in active if g in self.ctx.groups.known]
+        dropped = sorted(set(active) - set(known))
+        if dropped:
+            self.warnings.append(f"stored active group(s) {', '.join(dropped)} are not in the spec; left out")
+        self.ctx.groups.restore(known)
+
+    def _precompile(self, budget: float) -> int:
+        """Compiles, before the loop starts, the active sets a switch is likely to reach: the initial set,
+        and the initial set or ``global`` with each other group added (a statechart state typically
+        activates one group). A set not compiled here is compiled by the tick that first needs it."""
+        groups = self.ctx.groups
+        initial = frozenset(groups.active)
+        candidates = [initial] + [initial | {g} for g in groups.known if g not in initial]
+        candidates += [frozenset({ROOT, g}) for g in groups.known if g != ROOT]
+        end, done = time.monotonic() + budget, 0
+        try:
+            for active in dict.fromkeys(candidates):
+                if done and time.monotonic() > end:
+                    break
+                groups.restore(active)
+                self.controller.problem()
+                self.diagnostics.values()
+                done += 1
+        finally:
+            groups.restore(initial)
+        return done
+
+    def _attach(self, name: str) -> None:
+        self.coordinator = attach_statechart(self.controller, find_statechart(self.files, name))
+        self.warnings += list(self.coordinator.warnings)
+
+    def summary(self) -> dict[str, Any]:
+        ctx = self.ctx
+        return {"context": self.name, "robot_joints": self.controller.robot_names,
+                "features": self.controller.feature_names, "inputs": list(ctx.inputs), "outputs": list(ctx.outputs),
+                "rows": len(ctx.rows), "monitors": len(ctx.monitors), "groups": list(ctx.groups.known),
+                "precompiled_active_sets": self.precompiled,
+                "active": ctx.active_group_names(), "statechart": self.settings.fsm, "warnings": self.warnings,
+                "files": [f.name for f in self.files]}
+
+    # --- starting and stopping -----------------------------------------------------------------
+    def start(self, positions: dict[str, float], running: bool,
+              make_driver: Callable[[np.ndarray], Driver] = SimulatedDriver) -> None:
+        """Takes over at the given joint positions (the previous context's last ones) and starts; the
+        driver is made at those positions (the simulated robot starts there)."""
+        if positions:
+            self._set_positions(positions)
+            self.controller.initialize()
+        self.driver = make_driver(self.controller.joint_positions)
+        self.running = running
+        self.status = "running" if running else "stopped"
+
+    def halt(self) -> None:
+        self.running = False
+        if self.driver is not None:
+            self.driver.halt()
+
+    def positions(self) -> dict[str, float]:
+        return dict(zip(self.controller.robot_names, self.controller.joint_positions.tolist()))
+
+    def persistent_state(self) -> dict[str, Any]:
+        """What a restarted service needs to continue as it was."""
+        return {"active": self.ctx.active_group_names(), "running": self.running, "positions": self.positions(),
+                "fsm_state": self.fsm_state, "time": self.controller.time}
+
+    @property
+    def fsm_state(self) -> str | None:
+        return self.coordinator.active_leaf if self.coordinator is not None else None
+
+    # --- one tick ------------------------------------------------------------------------------
+    def tick(self, dt: float) -> list[PublishedEvent]:
+        """Reads the driver, ticks the controller (and statechart), sends the velocities; the events."""
+        q = self.driver.positions()
+        if q is None:
+            return self._no_robot()
+        if self._driver_lost:
+            self._driver_lost = False
+            self.status = "running"
+        self.controller.set_joint_positions(q)
+        result = (self.coordinator or self.controller).tick(dt)
+        self.tick_count += 1
+        self._last_velocities = result.joint_velocities
+        self.driver.command(result.joint_velocities, dt, self.controller.time)
+        events = [PublishedEvent(e.name, e.time, self.tick_count, e.monitor)
+                  for e in result.events if e.action in PUBLISHED_ACTIONS or e.name == ERROR_EVENT]
+        if not result.ok:
+            self._fail(result.message)
+        elif self.controller.finished:
+            self.running, self.status = False, "finished"
+            self.driver.halt()
+        return events
+
+    def _no_robot(self) -> list[PublishedEvent]:
+        if self._driver_lost:
+            return []
+        self._driver_lost = True
+        self.status = "waiting for the robot"
+        self.driver.halt()
+        return [PublishedEvent(TIMEOUT_EVENT, self.controller.time, self.tick_count, "driver")]
+
+    def _fail(self, message: str) -> None:
+        self.running, self.status, self.error = False, "error", message
+        self.driver.halt()
+
+    # --- commands (between ticks) --------------------------------------------------------------
+    def activate(self, cmd: str) -> str:
+        """Applies an activate_cmd now (the next tick uses it); SpecError names a bad token."""
+        self.ctx.clock = self.controller.time
+        before = set(self.ctx.groups.active)
+        self.ctx.activate_cmd(cmd)
+        started = set(self.ctx.groups.active) - before
+        if started:
+            self.controller.reset_monitors(started)
+        return "active: " + " ".join(self.ctx.active_group_names())
+
+    def set_input(self, name: str, value: InputValue) -> None:
+        self.controller.set_input(name, value.value, value.derivative)
+
+    def control(self, command: ControlCommand) -> str:
+        """start, stop, fsm <file>|none, rate <hz>, decimation <n> (reset and delete are the service's)."""
+        verb, arg = command.verb, command.argument
+        if verb == "start":
+            if self.status == "error":
+                raise SpecError(f"context {self.name} is in error ({self.error}); reset it or upload a new spec")
+            if self.controller.finished:
+                self.ctx.clear_finish_status()
+            self.running, self.status = True, "running"
+            return "running"
+        if verb == "stop":
+            self.halt()
+            self.status = "stopped"
+            return "stopped"
+        if verb == "fsm":
+            return self._control_fsm(arg)
+        if verb in ("rate", "decimation"):
+            try:
+                value = float(arg)
+            except ValueError:
+                raise SpecError(f"control {verb}: {arg!r} is not a number") from None
+            self.settings = ContextSettings.from_json({verb: value}, self.settings)
+            return f"{verb} {value:g}"
+        raise SpecError(f"control {verb}: not handled by the context loop")
+
+    def _control_fsm(self, arg: str) -> str:
+        if arg == "none":
+            self.coordinator = None
+            self.settings = ContextSettings.from_json({"fsm": None}, self.settings)
+            return "statechart detached"
+        self._attach(arg)
+        self.settings = ContextSettings.from_json({"fsm": arg}, self.settings)
+        return f"statechart {arg} attached, state {self.fsm_state}"
+
+    # --- messages ------------------------------------------------------------------------------
+    def state_message(self) -> dict[str, Any]:
+        c = self.controller
+        message = {
+            "context": self.name, "tick": self.tick_count, "time": c.time, "status": self.status,
+            "positions": self.positions(),
+            "velocities": dict(zip(c.robot_names, self._last_velocities.tolist())),
+            "features": {n: c.value_of(n) for n in c.feature_names},
+            "outputs": {n: _plain(v) for n, v in c.last_outputs().items()},
+            "active": self.ctx.active_group_names(), "fsm": self.fsm_state,
+        }
+        if self.settings.diagnostics:
+            message["constraints"], message["monitors"] = self.diagnostics.values()
+        return message
+
+    def status_message(self) -> dict[str, Any]:
+        return {"status": self.status, "error": self.error, "running": self.running, "tick": self.tick_count,
+                "time": self.controller.time, "positions": self.positions(), "active": self.ctx.active_group_names(),
+                "groups": list(self.ctx.groups.known), "fsm": {"file": self.settings.fsm, "state": self.fsm_state},
+                "driver": self.driver.status() if self.driver else None, "settings": self.settings.to_json(),
+                "robot_joints": self.controller.robot_names, "features": self.controller.feature_names,
+                "inputs": list(self.ctx.inputs), "outputs": list(self.ctx.outputs), "warnings": self.warnings}
+
+
+def _plain(value: Any) -> Any:
+    return value.tolist() if isinstance(value, np.ndarray) else float(value)
+
+
+# ================================================================================================
+# the rate loop
+# ================================================================================================
+
+
+def wait_until(deadline: float, spin: float) -> None:
+    """Sleeps until ``deadline`` on the monotonic clock, busy-waiting its last ``spin`` seconds."""
+    remaining = deadline - time.monotonic() - spin
+    if remaining > 0:
+        time.sleep(remaining)
+    while time.monotonic() < deadline:
+        pass
+
+
+class RateLoop:
+    """Runs a ContextRuntime at its rate until stopped; commands come through ``commands``.
+
+    ``commands`` is a deque of callables (``runtime -> None``) appended by other threads (Zenoh
+    callbacks, the pipe to the service); the loop runs them between ticks, in order.
+    ``publish(events, runtime, start)`` is called after each tick that produced events (``start``: the
+    tick's start on the monotonic clock); ``sample(runtime)`` every ``decimation`` ticks.
+    """
+
+    def __init__(self, runtime: ContextRuntime,
+                 publish: Callable[[list[PublishedEvent], ContextRuntime, float], None],
+                 sample: Callable[[ContextRuntime], None], spin: float = 0.0,
+                 on_overload: Callable[[int, int], None] | None = None):
+        self.runtime = runtime
+        self.commands: collections.deque[Callable[[ContextRuntime], None]] = collections.deque()
+        self.publish, self.sample, self.spin = publish, sample, spin
+        self.on_overload = on_overload  # (reason) of a second in which the loop could not keep its rate
+        self.stats = DeadlineStats(runtime.settings.period)
+        self.stop_event = threading.Event()
+        self.phase = 0.0  # where in the period this loop's deadlines lie (a fraction, see next_slot)
+        self._window = (0.0, 0.0, 0, 0)  # start of the window; busy time, late and all ticks at its start
+
+    def _apply_commands(self) -> None:
+        while self.commands:
+            command = self.commands.popleft()
+            try:
+                command(self.runtime)
+            except Exception:  # commands report their own errors (reply or log); the loop goes on
+                pass
+
+    def _check_overload(self, now: float) -> None:
+        """Once a second: tells ``on_overload`` when the loop spent more than 90 % of it ticking (its
+        ticks are longer than the period), or when most of its ticks started late (the machine has
+        more loops than cores can run). A burst of missed deadlines (the machine paused the process
+        for a while) does not count."""
+        start, busy, late, ticks = self._window
+        s = self.stats
+        if now - start < 1.0:
+            return
+        spent, n = s.busy - busy, s.ticks - ticks
+        if self.on_overload is not None and start > 0 and n > 0:
+            if spent > 0.9 * (now - start):
+                self.on_overload(f"busy {100 * spent / (now - start):.0f} % of a second")
+            elif s.late - late > 0.5 * n:
+                self.on_overload(f"{s.late - late} of {n} ticks late in a second")
+        self._window = (now, s.busy, s.late, s.ticks)
+
+    def next_slot(self, now: float, period: float) -> float:
+        """The first deadline after ``now`` on this loop's grid: multiples of the period on the
+        monotonic clock, shifted by ``phase`` periods. The service gives its contexts different
+        phases, so that loops of the same rate do not all wake at once and queue for the cores."""
+        offset = self.phase * period
+        return (math.floor((now - offset) / period) + 1) * period + offset
+
+    def run(self) -> None:
+        period = self.runtime.settings.period
+        deadline = self.next_slot(time.monotonic(), period)
+        wait_until(deadline, self.spin)
+        while not self.stop_event.is_set():
+            self._apply_commands()
+            if self.runtime.settings.period != period:
+                period = self.runtime.settings.period
+                self.stats.reset(period)
+                deadline = self.next_slot(time.monotonic(), period) - period
+            start = time.monotonic()
+            if start - deadline > 0.5 * period:
+                self.stats.late += 1
+            if self.runtime.running:
+                self._tick(period, start)
+            else:
+                self.stats.interrupt()
+            deadline += period
+            now = time.monotonic()
+            if now > deadline + period:
+                self.stats.miss(int((now - deadline) / period))
+                self.stats.interrupt()
+                deadline = self.next_slot(now, period)
+            self._check_overload(now)
+            wait_until(deadline, self.spin)
+
+    def _tick(self, period: float, start: float) -> None:
+        runtime = self.runtime
+        try:
+            events = runtime.tick(period)
+        except Exception as error:  # an unexpected failure stops this context only
+            runtime._fail(f"the tick raised {type(error).__name__}: {error}")
+            events = [PublishedEvent(ERROR_EVENT, runtime.controller.time, runtime.tick_count, "service")]
+        if events:
+            self.publish(events, runtime, start)
+        if runtime.tick_count % runtime.settings.decimation == 0 or not runtime.running:
+            self.sample(runtime)
+        self.stats.record(start, time.monotonic() - start)

@@ -1,0 +1,208 @@
+"""A Rerun live dashboard of contexts, fed with their state samples and events.
+
+Targets: ``spawn`` (a local viewer), ``grpc [URL]`` (a running viewer; default
+``rerun+http://127.0.0.1:9876/proxy``), ``web`` (a gRPC server plus the web viewer served from the
+installed rerun-sdk wheel, no internet needed) or a file ``NAME.rrd``.
+
+Per context ``<ctx>``:
+
+* ``<ctx>/<robot name>``: the robot of the context's ``robot`` setting (a robot name of
+  example-robot-data or an uploaded URDF), its frames prefixed with ``<ctx>/``; and
+  ``<ctx>/robot/joints/<joint>``: the transform of each joint that is a robot variable of the same
+  name, logged from each sample;
+* ``<ctx>/joints``, ``<ctx>/velocities``, ``<ctx>/features``: time series, one line per variable;
+* ``<ctx>/constraints``: each active constraint row's error; ``<ctx>/monitors``: monitor values;
+* ``<ctx>/outputs/<name>``: a scalar output as a time series, a Vector or Frame output as a point
+  with the path it traced;
+* ``<ctx>/events``: text log entries; ``<ctx>/statechart`` and ``<ctx>/groups``: text log entries
+  when the statechart state or the active groups change.
+
+Samples are logged on the timeline ``time`` (the context's controller time, in seconds) at most
+``max_rate`` times a second per context (the state stream may be faster).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .errors import ServiceError
+
+DEFAULT_GRPC = "rerun+http://127.0.0.1:9876/proxy"
+TRAIL = 2000  # points kept of an output's path
+
+
+@dataclass
+class _ContextView:
+    robot: Any = None  # rerun.urdf.UrdfTree
+    joints: dict[str, Any] = field(default_factory=dict)
+    series: dict[str, tuple[str, ...]] = field(default_factory=dict)  # entity -> names it was declared with
+    trails: dict[str, list[list[float]]] = field(default_factory=dict)
+    last: dict[str, Any] = field(default_factory=dict)
+    logged_at: float = -1e9
+    robot_checked: bool = False
+
+
+class Dashboard:
+    """Thread-safe: Zenoh callbacks of several contexts may call it at once."""
+
+    def __init__(self, target: str, robot_of: Callable[[str], Path | None] | None = None, max_rate: float = 30.0,
+                 application: str = "etasl"):
+        import rerun as rr
+
+        self.rr = rr
+        self.rec = rr.RecordingStream(application)
+        self.robot_of = robot_of or (lambda name: None)
+        self.min_interval = 1.0 / max_rate if max_rate > 0 else 0.0
+        self._views: dict[str, _ContextView] = {}
+        self._lock = threading.Lock()
+        self.address = self._open(target)
+
+    def _open(self, target: str) -> str:
+        kind, _, rest = target.partition(" ")
+        if kind == "spawn":
+            self.rec.spawn()
+            return "a spawned viewer"
+        if kind == "grpc":
+            url = rest.strip() or DEFAULT_GRPC
+            self.rec.connect_grpc(url)
+            return url
+        if kind == "web":
+            uri = self.rec.serve_grpc()
+            self.rr.serve_web_viewer(open_browser=False, connect_to=uri)
+            return f"the web viewer at http://localhost:9090 (data {uri})"
+        if target.endswith(".rrd"):
+            Path(target).parent.mkdir(parents=True, exist_ok=True)
+            self.rec.save(target)
+            return target
+        raise ServiceError(f"rerun target {target!r}: use spawn, web, grpc [URL] or FILE.rrd")
+
+    def close(self) -> None:
+        with self._lock:
+            self.rec.flush()
+            self.rec.disconnect()
+
+    # --- input ---------------------------------------------------------------------------------
+    def on_event(self, context: str, text: str, time_s: float | None = None) -> None:
+        with self._lock:
+            view = self._view(context)
+            if time_s is None:
+                time_s = view.last.get("time", 0.0)
+            self.rec.set_time("time", duration=float(time_s))
+            level = "ERROR" if text.startswith("e_error") else "INFO"
+            self.rec.log(self._path(context, "events"), self.rr.TextLog(text, level=level))
+
+    def on_state(self, context: str, state: dict[str, Any]) -> None:
+        now = time.monotonic()
+        with self._lock:
+            view = self._view(context)
+            changed = self._log_changes(context, view, state)
+            if now - view.logged_at < self.min_interval and not changed:
+                return
+            view.logged_at = now
+            self.rec.set_time("time", duration=float(state.get("time", 0.0)))
+            self._log_robot(context, view, state.get("positions", {}))
+            for group in ("positions", "velocities", "features", "constraints", "monitors"):
+                values = state.get(group) or {}
+                entity = "joints" if group == "positions" else group
+                if values:
+                    self._series(context, view, entity, values)
+            self._log_outputs(context, view, state.get("outputs") or {})
+
+    # --- pieces --------------------------------------------------------------------------------
+    def _view(self, context: str) -> _ContextView:
+        view = self._views.get(context)
+        if view is None:
+            view = self._views[context] = _ContextView()
+        return view
+
+    def _path(self, context: str, *parts: str) -> str:
+        escape = self.rr.escape_entity_path_part
+        return "/".join([escape(context), *(escape(p) for p in parts)])
+
+    def _log_changes(self, context: str, view: _ContextView, state: dict[str, Any]) -> bool:
+        changed = False
+        for key, entity in (("fsm", "statechart"), ("active", "groups"), ("status", "status")):
+            value = state.get(key)
+            if value is not None and value != view.last.get(key):
+                self.rec.set_time("time", duration=float(state.get("time", 0.0)))
+                text = " ".join(value) if isinstance(value, list) else str(value)
+                self.rec.log(self._path(context, entity), self.rr.TextLog(text, level="INFO"))
+                changed = True
+        view.last = {"fsm": state.get("fsm"), "active": state.get("active"), "status": state.get("status"),
+                     "time": state.get("time", 0.0)}
+        return changed
+
+    def _series(self, context: str, view: _ContextView, entity: str, values: dict[str, float]) -> None:
+        names = tuple(values)
+        path = self._path(context, entity)
+        if view.series.get(path) != names:
+            view.series[path] = names
+            self.rec.log(path, self.rr.SeriesLines(names=list(names)), static=True)
+        data = [np.nan if v is None else float(v) for v in values.values()]
+        self.rec.log(path, self.rr.Scalars(data))
+
+    def _log_outputs(self, context: str, view: _ContextView, outputs: dict[str, Any]) -> None:
+        scalars = {n: v for n, v in outputs.items() if isinstance(v, (int, float))}
+        if scalars:
+            self._series(context, view, "outputs", scalars)
+        for name, value in outputs.items():
+            point = _position(value)
+            if point is None:
+                continue
+            trail = view.trails.setdefault(name, [])
+            trail.append(point)
+            del trail[:-TRAIL]
+            self.rec.log(self._path(context, "outputs", name), self.rr.Points3D([point], radii=0.01))
+            self.rec.log(self._path(context, "outputs", name, "path"), self.rr.LineStrips3D([trail]))
+
+    def _log_robot(self, context: str, view: _ContextView, positions: dict[str, float]) -> None:
+        if not view.robot_checked:
+            view.robot_checked = True
+            urdf = self.robot_of(context)
+            if urdf is not None:
+                self._load_robot(context, view, urdf)
+        for name, joint in view.joints.items():
+            if name in positions and positions[name] is not None:
+                self.rec.log(self._path(context, "robot", "joints", name),
+                             joint.compute_transform(float(positions[name]), clamp=False))
+
+    def _load_robot(self, context: str, view: _ContextView, urdf: Path) -> None:
+        _find_meshes_of_example_robot_data()
+        tree = self.rr.urdf.UrdfTree.from_file_path(urdf, entity_path_prefix=context,
+                                                    frame_prefix=f"{context}/")
+        tree.log_urdf_to_recording(self.rec)
+        view.robot = tree
+        view.joints = {j.name: j for j in tree.joints() if j.joint_type in ("revolute", "continuous", "prismatic")}
+
+
+def _find_meshes_of_example_robot_data() -> None:
+    """Rerun's URDF loader resolves ``package://example-robot-data/...`` through ROS_PACKAGE_PATH."""
+    from etasl.errors import EtaslError
+    from etasl.robot import robots_directory
+
+    try:
+        share = str(robots_directory().parent.parent)
+    except EtaslError:
+        return
+    paths = [p for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
+    if share not in paths:
+        os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join(paths + [share])
+
+
+def _position(value: Any) -> list[float] | None:
+    """The point of a Vector (3 numbers) or a Frame (4x4) output."""
+    array = np.asarray(value, dtype=float) if isinstance(value, list) else None
+    if array is None:
+        return None
+    if array.shape == (3,):
+        return array.tolist()
+    if array.shape == (4, 4):
+        return array[:3, 3].tolist()
+    return None

@@ -1,0 +1,566 @@
+"""The controller service: a Zenoh session, the contexts and their workers, uploads, persistence.
+
+The service's own Zenoh callbacks are short: they check a payload and hand the work to a thread
+pool (uploads, resets, deletes: they wait for a build) or forward it to the context's worker
+(control commands). Latency-critical keys (activate, input, events, state) are declared by the
+workers themselves (see ``worker.py``); the service routes them in its Zenoh session (Rust, no
+Python on the way).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import json
+import os
+import secrets
+import shutil
+import tempfile
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable
+
+from etasl.errors import EtaslError
+
+from .config import NetworkConfig, ServiceConfig, open_session
+from .context_runner import BuildRequest
+from .errors import ProtocolError, ServiceError
+from .keys import KeySpace, check_context_name
+from .protocol import ControlCommand, SpecFile, Upload, encode, parse_control, parse_upload
+from .settings import ContextSettings
+from .store import Store, StoredContext
+from .worker import WorkerParams
+from .workers import WorkerHandle, WorkerPool
+
+
+@dataclass
+class ContextEntry:
+    """A context as the service knows it (its worker runs it)."""
+
+    name: str
+    files: tuple[SpecFile, ...]
+    settings: ContextSettings
+    version: int
+    uploaded: float
+    handle: WorkerHandle | None = None
+    summary: dict[str, Any] = field(default_factory=dict)
+    state: dict[str, Any] = field(default_factory=dict)  # the last persistent state the worker sent
+    restored: bool = False
+    error: str = ""
+
+    def status(self, asked: int | None = None, deadline: float | None = None) -> dict[str, Any]:
+        """The worker's status (the answer to ``asked``, see WorkerHandle.ask_status, else its last
+        periodic report) and the service's."""
+        live = {}
+        if self.handle is not None and self.handle.alive:
+            live = dict(self.handle.fresh_status(asked, deadline) if asked is not None else self.handle.status)
+        status = live.get("status") or ("error" if self.error else "starting")
+        return {**live, "context": self.name, "status": status, "error": self.error or live.get("error", ""),
+                "version": self.version, "uploaded": self.uploaded, "restored": self.restored,
+                "files": [{"name": f.name, "bytes": len(f.text.encode())} for f in self.files],
+                "settings": self.settings.to_json(), "summary": self.summary}
+
+    def brief(self) -> dict[str, Any]:
+        s = self.status()
+        return {k: s.get(k) for k in ("context", "status", "rate", "tick", "time", "active", "fsm", "version",
+                                      "restored", "error")}
+
+
+class Service:
+    """``start()``, then ``wait()`` until a signal, then ``stop()``; or use it as a context manager."""
+
+    def __init__(self, config: ServiceConfig, log: Callable[[str], None] = print):
+        self.config = config
+        self.keys = KeySpace(config.prefix)
+        self.limits = config.limits
+        self.log = log
+        self.store = Store(config.store) if config.store is not None else None
+        self.contexts: dict[str, ContextEntry] = {}
+        self._locks: dict[str, threading.Lock] = {}
+        self._locks_guard = threading.Lock()
+        self._pending: dict[int, tuple[Any, float]] = {}
+        self._ids = itertools.count(1)
+        self._executor = ThreadPoolExecutor(max_workers=4, thread_name_prefix="etasl-upload")
+        self._queries = ThreadPoolExecutor(max_workers=4, thread_name_prefix="etasl-query")
+        self._declared: list[Any] = []
+        self._stopped = threading.Event()
+        self.session = None
+        self.pool: WorkerPool | None = None
+        self.dashboard = None
+        self._private = Path(tempfile.mkdtemp(prefix="etasl-service-"))
+        os.chmod(self._private, 0o700)
+
+    # ================================================================================================
+    # start and stop
+    # ================================================================================================
+    def start(self) -> "Service":
+        network, worker_network = self._networks()
+        self.session = open_session(network, serving=True)
+        self.pool = WorkerPool(WorkerParams(worker_network, self.config.prefix, self.limits,
+                                            self.config.spin_us, self.config.realtime), self.config.spare_workers)
+        self._declare()
+        if self.config.rerun:
+            from .dashboard import Dashboard
+
+            self.dashboard = Dashboard(self.config.rerun, robot_of=self._robot_of)
+            self._declare_dashboard()
+        public = [e for e in network.listen if not e.startswith("unixsock-stream/")] or list(network.connect)
+        self.log(f"etasl service: {'listening on' if network.mode != 'client' else 'connected to'} "
+                 f"{', '.join(public) or 'no endpoint'}, key prefix "
+                 f"{self.config.prefix!r}, store {self.store.root if self.store else 'none (nothing is persisted)'}")
+        self._restore()
+        return self
+
+    def _networks(self) -> tuple[NetworkConfig, NetworkConfig]:
+        """The service's network (the configured one, plus a private Unix socket for its workers) and the
+        workers' (clients of that socket; with an internal credential when passwords are required). A
+        service in client mode cannot listen: its workers then connect where it connects."""
+        net = self.config.network
+        if net.mode == "client":
+            return net, replace(net, listen=())
+        socket = f"unixsock-stream/{self._private / 'workers.sock'}"
+        user = password = None
+        dictionary = net.dictionary_file
+        if dictionary is not None:
+            user, password = f"etasl-worker-{secrets.token_hex(4)}", secrets.token_hex(16)
+            combined = os.open(self._private / "credentials", os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            with os.fdopen(combined, "w") as handle:
+                handle.write(Path(dictionary).read_text().rstrip("\n") + f"\n{user}:{password}\n")
+            dictionary = str(self._private / "credentials")
+        serving = replace(net, listen=_listen_endpoints(net) + (socket,), dictionary_file=dictionary)
+        workers = NetworkConfig(mode="client", listen=(), connect=(socket,), user=user, password=password)
+        return serving, workers
+
+    def _declare(self) -> None:
+        k, s = self.keys, self.session
+        self._declared += [
+            s.declare_queryable(k.every("spec"), self._on_spec),
+            s.declare_queryable(k.every("status"), self._on_status),
+            s.declare_queryable(k.contexts(), self._on_contexts),
+            s.declare_queryable(k.every("control"), self._on_control_get),
+            s.declare_subscriber(k.every("control"), self._on_control_put),
+        ]
+
+    def _declare_dashboard(self) -> None:
+        d, k = self.dashboard, self.keys
+        self._declared += [
+            self.session.declare_subscriber(k.every("state"), lambda s: d.on_state(k.parse(str(s.key_expr), "state"),
+                                                                                   json.loads(s.payload.to_bytes()))),
+            self.session.declare_subscriber(k.every("events"), lambda s: d.on_event(k.parse(str(s.key_expr), "events"),
+                                                                                    s.payload.to_bytes().decode())),
+        ]
+
+    def wait(self) -> None:
+        """Blocks until :meth:`stop` is called (from a signal handler, another thread)."""
+        while not self._stopped.wait(0.2):
+            self._expire_pending()
+
+    def request_stop(self) -> None:
+        self._stopped.set()
+
+    def stop(self) -> None:
+        """Stops every context with its robot at rest, stores where each one was, closes the session."""
+        self._stopped.set()
+        handles = [(e, e.handle) for e in list(self.contexts.values()) if e.handle is not None]
+        threads = [threading.Thread(target=self._shutdown_one, args=pair) for pair in handles]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        if self.pool is not None:
+            self.pool.close()
+        self._executor.shutdown(wait=False, cancel_futures=True)
+        self._queries.shutdown(wait=False, cancel_futures=True)
+        for entity in reversed(self._declared):
+            with contextlib.suppress(Exception):
+                entity.undeclare()
+        if self.dashboard is not None:
+            self.dashboard.close()
+        if self.session is not None:
+            self.session.close()
+        shutil.rmtree(self._private, ignore_errors=True)
+        self.log(f"etasl service: stopped ({len(handles)} context(s) stored)" if self.store else "etasl service: stopped")
+
+    def _shutdown_one(self, entry: ContextEntry, handle: WorkerHandle) -> None:
+        result = handle.stop("shutdown")
+        if result is not None:
+            self._persist(entry, *result)
+
+    def __enter__(self) -> "Service":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # ================================================================================================
+    # contexts: upload, hand-over, restore, delete
+    # ================================================================================================
+    def _lock(self, name: str) -> threading.Lock:
+        with self._locks_guard:
+            return self._locks.setdefault(name, threading.Lock())
+
+    def upload(self, name: str, upload: Upload) -> dict[str, Any]:
+        """Creates or replaces a context; the summary, or an EtaslError naming what is wrong (nothing changed)."""
+        check_context_name(name)
+        with self._lock(name):
+            old = self.contexts.get(name)
+            if old is None and len(self.contexts) >= self.limits.contexts:
+                raise ServiceError(f"upload {name}: the service holds {len(self.contexts)} contexts, its limit")
+            settings, notes = _settings_for(upload, old)
+            positions = _positions_of(old)
+            entry = ContextEntry(name, upload.files, settings, (old.version + 1) if old else 1, time.time())
+            self._build(entry, BuildRequest(name, upload.files, settings, positions, None, settings.autostart))
+            if self.store is not None:
+                self.store.save_spec(name, upload.files, settings, entry.version)
+                self.store.save_state(name, {"positions": positions, "running": settings.autostart})
+            self._hand_over(old, entry, settings.autostart)
+            self.log(f"context {name}: {'replaced' if old else 'created'} (version {entry.version}, "
+                     f"{', '.join(f.name for f in upload.files)})")
+            return {**entry.summary, "replaced": old is not None, "version": entry.version, "notes": notes}
+
+    def _build(self, entry: ContextEntry, request: BuildRequest) -> None:
+        handle = self.pool.take()
+        entry.summary = handle.build(request, self.limits.build_seconds)
+        entry.handle = handle
+
+    def _hand_over(self, old: ContextEntry | None, new: ContextEntry, running: bool) -> None:
+        positions = _positions_of(old)
+        if old is not None and old.handle is not None and old.handle.alive:
+            result = old.handle.stop("handover")
+            if result is not None:
+                positions = result[0].get("positions", positions)
+        with self._locks_guard:
+            new.handle.phase = old.handle.phase if old is not None and old.handle is not None else self._free_phase()
+            self.contexts[new.name] = new
+        try:
+            new.handle.start(positions, running, self, new.handle.phase)
+        except ServiceError as error:
+            new.error = str(error)
+            raise
+
+    def _free_phase(self) -> float:
+        """The middle of the largest gap between the phases of the running contexts (0 for the first)."""
+        phases = sorted(e.handle.phase for e in self.contexts.values() if e.handle is not None and e.handle.alive
+                        and not e.error)
+        if not phases:
+            return 0.0
+        gaps = [(b - a, a) for a, b in zip(phases, phases[1:] + [phases[0] + 1.0])]
+        width, start = max(gaps)
+        return (start + width / 2) % 1.0
+
+    def reset(self, name: str) -> str:
+        """Builds the context again from its stored spec and hands over at the current joint positions."""
+        with self._lock(name):
+            old = self._entry(name)
+            entry = ContextEntry(name, old.files, old.settings, old.version, old.uploaded)
+            self._build(entry, BuildRequest(name, old.files, old.settings, _positions_of(old), None, True))
+            self._hand_over(old, entry, True)
+            return f"context {name} reset"
+
+    def delete(self, name: str) -> str:
+        with self._lock(name):
+            entry = self._entry(name)
+            del self.contexts[name]
+            if entry.handle is not None:
+                entry.handle.listener = None
+                entry.handle.stop("shutdown")
+            if self.store is not None:
+                self.store.delete(name)
+            self.log(f"context {name}: deleted")
+            return f"context {name} deleted"
+
+    def _restore(self) -> None:
+        if self.store is None:
+            return
+        stored, problems = self.store.load_all()
+        for problem in problems:
+            self.log(f"etasl service: {problem}")
+        threads = [threading.Thread(target=self._restore_one, args=(s,)) for s in stored]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+
+    def _restore_one(self, stored: StoredContext) -> None:
+        state = stored.state
+        entry = ContextEntry(stored.name, stored.files, stored.settings, stored.version, stored.uploaded,
+                             state=state, restored=True)
+        running = bool(state.get("running", stored.settings.autostart))
+        request = BuildRequest(stored.name, stored.files, stored.settings, dict(state.get("positions", {})),
+                               state.get("active"), running, restored=True)
+        try:
+            self._build(entry, request)
+        except EtaslError as error:
+            entry.error = f"not restored: {error}"
+            self.contexts[stored.name] = entry
+            self.log(f"context {stored.name}: {entry.error} (its stored spec is kept)")
+            return
+        with self._locks_guard:
+            entry.handle.phase = self._free_phase()
+            self.contexts[stored.name] = entry
+        try:
+            entry.handle.start(request.positions, running, self, entry.handle.phase)
+        except ServiceError as error:
+            entry.error = f"not restored: {error}"
+            self.log(f"context {stored.name}: {entry.error} (its stored spec is kept)")
+            return
+        active = ", ".join(entry.summary.get("active", []))
+        fsm = f", statechart {stored.settings.fsm}" if stored.settings.fsm else ""
+        self.log(f"context {stored.name}: restored (version {stored.version}, {len(stored.files)} file(s), "
+                 f"active {active}{fsm}, {'running' if running else 'stopped'})")
+
+    def _entry(self, name: str) -> ContextEntry:
+        entry = self.contexts.get(name)
+        if entry is None:
+            known = ", ".join(sorted(self.contexts)) or "none"
+            raise ServiceError(f"no context {name!r} (contexts: {known})")
+        return entry
+
+    # ================================================================================================
+    # what the workers report (their reader threads call these)
+    # ================================================================================================
+    def _current(self, handle: WorkerHandle) -> ContextEntry | None:
+        entry = self.contexts.get(handle.name)
+        return entry if entry is not None and entry.handle is handle else None
+
+    def on_persist(self, handle: WorkerHandle, state: dict, settings: dict) -> None:
+        entry = self._current(handle)
+        if entry is not None:
+            self._persist(entry, state, settings)
+
+    def _persist(self, entry: ContextEntry, state: dict, settings: dict) -> None:
+        entry.state = state
+        new = ContextSettings.from_json(settings)
+        if self.store is None:
+            entry.settings = new
+            return
+        try:
+            if new != entry.settings:
+                entry.settings = new
+                self.store.save_settings(entry.name, new)
+            self.store.save_state(entry.name, state)
+        except OSError as error:
+            self.log(f"context {entry.name}: cannot store its state: {error}")
+
+    def on_reply(self, handle: WorkerHandle, reply_id: int | None, ok: bool, text: str) -> None:
+        pending = self._pending.pop(reply_id, None) if reply_id is not None else None
+        if pending is not None:
+            _reply(pending[0], ok, text)
+        elif not ok:
+            self._log_to(handle.name, text)
+
+    def on_log(self, handle: WorkerHandle, text: str) -> None:
+        self._log_to(handle.name, text)
+
+    def on_exit(self, handle: WorkerHandle) -> None:
+        entry = self._current(handle)
+        if entry is None or self._stopped.is_set():
+            return
+        entry.error = f"its worker process exited unexpectedly (exit code {handle.exitcode})"
+        self.log(f"context {entry.name}: {entry.error}; `control reset` restarts it")
+        with contextlib.suppress(Exception):
+            self.session.put(self.keys.events(entry.name), b"e_error")
+            self._log_to(entry.name, entry.error)
+
+    def _log_to(self, name: str, text: str) -> None:
+        with contextlib.suppress(Exception):
+            self.session.put(self.keys.log(name), f"error: {text}".encode())
+
+    def _expire_pending(self) -> None:
+        now = time.monotonic()
+        for reply_id, (query, since) in list(self._pending.items()):
+            if now - since > 30.0 and self._pending.pop(reply_id, None) is not None:
+                _reply(query, False, "the context did not answer within 30 s")
+
+    # ================================================================================================
+    # Zenoh callbacks (short: check, then hand over)
+    # ================================================================================================
+    def _on_spec(self, query: Any) -> None:
+        key = str(query.key_expr)
+        if query.payload is None:
+            self._reply_each(query, "spec", lambda e: encode({"context": e.name, "version": e.version,
+                                                             "files": [f.to_json() for f in e.files],
+                                                             "settings": e.settings.to_json()}))
+            return
+        try:
+            name = self.keys.parse(key, "spec")
+            upload = parse_upload(query.payload.to_bytes(), self.limits)
+        except ProtocolError as error:
+            _reply(query, False, str(error))
+            return
+        self._executor.submit(self._answer_with, query, lambda: encode(self.upload(name, upload)))
+
+    def _answer_with(self, query: Any, work: Callable[[], bytes | str]) -> None:
+        try:
+            result = work()
+        except EtaslError as error:
+            _reply(query, False, str(error))
+        except Exception as error:  # never take the service down; say what happened
+            _reply(query, False, f"internal error: {type(error).__name__}: {error}")
+        else:
+            _reply(query, True, result)
+
+    def _on_status(self, query: Any) -> None:
+        """Status is asked of the workers (all at once, then a round trip), waiting in the thread pool."""
+        self._queries.submit(self._fresh_statuses, query)
+
+    def _fresh_statuses(self, query: Any) -> None:
+        asked = {name: e.handle.ask_status() for name, e in list(self.contexts.items())
+                 if e.handle is not None and e.handle.alive and query.key_expr.intersects(
+                     _key_expr(self.keys.status(name)))}
+        deadline = time.monotonic() + 2.0
+        self._reply_each(query, "status", lambda e: encode(e.status(asked.get(e.name), deadline)))
+
+    def _on_contexts(self, query: Any) -> None:
+        _reply(query, True, encode([e.brief() for _, e in sorted(self.contexts.items())]))
+
+    def _reply_each(self, query: Any, kind: str, payload: Callable[[ContextEntry], bytes]) -> None:
+        """Replies for every context whose key matches the query (``etasl/*/status`` asks all)."""
+        asked = query.key_expr
+        matched = False
+        try:
+            for name, entry in sorted(self.contexts.items()):
+                key = self.keys.key(name, kind)
+                if asked.intersects(_key_expr(key)):
+                    query.reply(key, payload(entry))
+                    matched = True
+            if not matched and "*" not in str(asked):
+                query.reply_err(str(ServiceError(f"no context at {asked} (contexts: "
+                                                 f"{', '.join(sorted(self.contexts)) or 'none'})")).encode())
+        finally:
+            query.drop()
+
+    def _on_control_put(self, sample: Any) -> None:
+        self._control(str(sample.key_expr), sample.payload.to_bytes(), None)
+
+    def _on_control_get(self, query: Any) -> None:
+        if query.payload is None and "*" in str(query.key_expr):  # a get over everything: nothing to say
+            query.drop()
+            return
+        self._control(str(query.key_expr), query.payload.to_bytes() if query.payload is not None else None, query)
+
+    def _control(self, key: str, payload: bytes | None, query: Any) -> None:
+        try:
+            name = self.keys.parse(key, "control")
+            command = parse_control(payload, self.limits)
+            entry = self._entry(name)
+        except EtaslError as error:
+            self._refuse(query, key, str(error))
+            return
+        if command.verb in ("reset", "delete"):
+            work = self.reset if command.verb == "reset" else self.delete
+            if query is None:
+                self._executor.submit(self._logged, name, lambda: work(name))
+            else:
+                self._executor.submit(self._answer_with, query, lambda: work(name))
+            return
+        self._forward(entry, command, query)
+
+    def _forward(self, entry: ContextEntry, command: ControlCommand, query: Any) -> None:
+        if entry.handle is None or not entry.handle.alive:
+            self._refuse(query, self.keys.control(entry.name),
+                         f"context {entry.name} has no running worker ({entry.error}); use reset")
+            return
+        reply_id = None
+        if query is not None:
+            reply_id = next(self._ids)
+            self._pending[reply_id] = (query, time.monotonic())
+        try:
+            entry.handle.send("control", reply_id, command.verb, command.argument)
+        except ServiceError as error:
+            self._pending.pop(reply_id, None)
+            self._refuse(query, self.keys.control(entry.name), str(error))
+
+    def _logged(self, name: str, work: Callable[[], str]) -> None:
+        try:
+            work()
+        except EtaslError as error:
+            self._log_to(name, str(error))
+
+    def _refuse(self, query: Any, key: str, text: str) -> None:
+        if query is not None:
+            _reply(query, False, text)
+            return
+        with contextlib.suppress(EtaslError):
+            prefix = f"{self.keys.prefix}/"
+            name = key[len(prefix):].split("/")[0] if key.startswith(prefix) else ""
+            self._log_to(check_context_name(name), text)
+
+    # ================================================================================================
+    # dashboards
+    # ================================================================================================
+    def _robot_of(self, name: str) -> Path | None:
+        """The URDF file of a context's ``robot`` setting: an uploaded .urdf or a robot name."""
+        entry = self.contexts.get(name)
+        robot = entry.settings.robot if entry is not None else None
+        if robot is None:
+            return None
+        for f in entry.files:
+            if f.name == robot and f.name.endswith(".urdf"):
+                path = self._private / "urdf" / name / f.name
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_text(f.text, encoding="utf-8")
+                return path
+        from etasl.robot import find_robot_urdf
+
+        try:
+            return find_robot_urdf(robot)
+        except EtaslError as error:
+            self.log(f"context {name}: no robot for the dashboard: {error}")
+            return None
+
+
+def _listen_endpoints(net: NetworkConfig) -> tuple[str, ...]:
+    """The configured endpoints, or (none configured) those of the Zenoh configuration file."""
+    if net.listen or not net.config_file:
+        return tuple(net.listen)
+    import zenoh
+
+    config = zenoh.Config.from_file(net.config_file)
+    endpoints = json.loads(config.get_json("listen/endpoints") or "[]")
+    if isinstance(endpoints, dict):  # per mode
+        endpoints = endpoints.get(json.loads(config.get_json("mode") or '"peer"'), [])
+    return tuple(endpoints)
+
+
+def _key_expr(key: str) -> Any:
+    import zenoh
+
+    return zenoh.KeyExpr(key)
+
+
+def _reply(query: Any, ok: bool, payload: bytes | str) -> None:
+    data = payload.encode() if isinstance(payload, str) else payload
+    try:
+        if ok:
+            query.reply(query.key_expr, data)
+        else:
+            query.reply_err(data)
+    finally:
+        query.drop()
+
+
+def _positions_of(entry: ContextEntry | None) -> dict[str, float]:
+    if entry is None:
+        return {}
+    if entry.handle is not None and entry.handle.status.get("positions"):
+        return dict(entry.handle.status["positions"])
+    return dict(entry.state.get("positions", {}))
+
+
+def _settings_for(upload: Upload, old: ContextEntry | None) -> tuple[ContextSettings, list[str]]:
+    """A replacing upload keeps the old settings unless it gives new ones; a statechart file that the
+    new files no longer hold is detached (and said so)."""
+    settings = upload.merged_settings(old.settings if old else None)
+    notes = []
+    names = {f.name for f in upload.files}
+    if settings.fsm is not None and settings.fsm not in names:
+        if "fsm" in upload.settings:
+            raise ProtocolError(f"settings.fsm = {settings.fsm!r}: no such file in the upload "
+                                f"(files: {', '.join(sorted(names))})")
+        notes.append(f"statechart {settings.fsm} detached: the new files do not hold it")
+        settings = replace(settings, fsm=None)
+    return settings, notes

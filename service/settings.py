@@ -1,0 +1,162 @@
+"""The settings of one context: rate, state decimation, driver, robot description, statechart, ...
+
+They travel with an upload (``{"files": [...], "settings": {...}}``), are changed by control commands
+(``rate 500``, ``fsm task.fsm.lua``) and are stored with the spec. Every field is checked; an
+unknown field or a bad value is refused with the name of the field and what is valid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from .errors import ProtocolError
+
+MAX_RATE = 1000.0
+DRIVER_KINDS = ("simulated", "zenoh")
+COMMAND_KINDS = ("velocity", "position")
+BACKENDS = ("daqp", "piqp")
+
+
+def _number(value: Any, where: str, low: float, high: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ProtocolError(f"{where} = {value!r}: expected a number")
+    if not low <= value <= high:
+        raise ProtocolError(f"{where} = {value}: valid {low:g} .. {high:g}")
+    return float(value)
+
+
+def _text(value: Any, where: str, allow_none: bool = True, limit: int = 256) -> str | None:
+    if value is None and allow_none:
+        return None
+    if not isinstance(value, str) or not value or len(value) > limit:
+        raise ProtocolError(f"{where} = {value!r}: expected a non-empty string of at most {limit} characters")
+    return value
+
+
+def _key(value: Any, where: str) -> str:
+    key = _text(value, where, allow_none=False)
+    if any(c in key for c in "*$?#") or key.startswith("/") or key.endswith("/") or "//" in key:
+        raise ProtocolError(f"{where} = {key!r}: a concrete Zenoh key (no '*', '$', '?', '#', no empty chunk)")
+    return key
+
+
+def _check_fields(data: Any, cls: type, where: str) -> dict[str, Any]:
+    if not isinstance(data, dict):
+        raise ProtocolError(f"{where}: expected a JSON object, got {type(data).__name__}")
+    names = [f.name for f in fields(cls)]
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise ProtocolError(f"{where}: unknown field {unknown[0]!r}; valid fields: {', '.join(names)}")
+    return data
+
+
+@dataclass(frozen=True)
+class DriverSettings:
+    """The robot driver: the embedded simulated robot, or a robot on Zenoh keys of its own.
+
+    The Zenoh driver contract: the robot publishes its joint state on ``state_key`` as JSON
+    ``{"name": [...], "position": [...]}`` (``velocity`` optional) and takes setpoints on
+    ``command_key`` as JSON ``{"name": [...], "velocity": [...], "position": [...], "time": t}``
+    (``command`` says which of the two it follows; both are always sent). A joint state older
+    than ``timeout`` seconds makes the context send zero velocities and fire ``e_driver_timeout``.
+    """
+
+    kind: str = "simulated"
+    state_key: str | None = None
+    command_key: str | None = None
+    command: str = "velocity"
+    timeout: float = 0.1
+
+    @classmethod
+    def from_json(cls, data: Any, where: str = "settings.driver") -> "DriverSettings":
+        if isinstance(data, str):
+            data = {"kind": data}
+        d = _check_fields(data, cls, where)
+        kind = d.get("kind", "simulated")
+        if kind not in DRIVER_KINDS:
+            raise ProtocolError(f"{where}.kind = {kind!r}; valid: {', '.join(DRIVER_KINDS)}")
+        command = d.get("command", "velocity")
+        if command not in COMMAND_KINDS:
+            raise ProtocolError(f"{where}.command = {command!r}; valid: {', '.join(COMMAND_KINDS)}")
+        timeout = _number(d.get("timeout", 0.1), f"{where}.timeout", 0.001, 60.0)
+        if kind == "simulated":
+            return cls(kind, None, None, command, timeout)
+        for name in ("state_key", "command_key"):
+            if d.get(name) is None:
+                raise ProtocolError(f"{where}: a zenoh driver needs {name}")
+        return cls(kind, _key(d["state_key"], f"{where}.state_key"), _key(d["command_key"], f"{where}.command_key"),
+                   command, timeout)
+
+
+@dataclass(frozen=True)
+class ContextSettings:
+    """rate (Hz, up to 1 kHz), decimation (a state sample every n ticks), autostart, driver, robot
+    (a robot name of example-robot-data or an uploaded ``.urdf`` file, for dashboards), fsm (an
+    uploaded statechart file), event_postfix (events are sent as ``name@postfix``), backend,
+    regularization, diagnostics (constraint errors and monitor values in the state), params (for Lua)."""
+
+    rate: float = 100.0
+    decimation: int = 10
+    autostart: bool = True
+    driver: DriverSettings = field(default_factory=DriverSettings)
+    robot: str | None = None
+    fsm: str | None = None
+    event_postfix: str | None = None
+    backend: str = "daqp"
+    regularization: float | None = None
+    diagnostics: bool = True
+    params: dict[str, float | str] = field(default_factory=dict)
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate
+
+    @classmethod
+    def from_json(cls, data: Any, base: "ContextSettings | None" = None, where: str = "settings") -> "ContextSettings":
+        """Settings from JSON; fields not given keep their value in ``base`` (default: the defaults)."""
+        d = _check_fields(data, cls, where)
+        s = base or cls()
+        changes: dict[str, Any] = {}
+        if "rate" in d:
+            changes["rate"] = _number(d["rate"], f"{where}.rate", 0.1, MAX_RATE)
+        if "decimation" in d:
+            changes["decimation"] = int(_number(d["decimation"], f"{where}.decimation", 1, 100000))
+        for name in ("autostart", "diagnostics"):
+            if name in d:
+                if not isinstance(d[name], bool):
+                    raise ProtocolError(f"{where}.{name} = {d[name]!r}: expected true or false")
+                changes[name] = d[name]
+        if "driver" in d:
+            changes["driver"] = DriverSettings.from_json(d["driver"], f"{where}.driver")
+        for name in ("robot", "fsm", "event_postfix"):
+            if name in d:
+                changes[name] = _text(d[name], f"{where}.{name}")
+        if "backend" in d:
+            if d["backend"] not in BACKENDS:
+                raise ProtocolError(f"{where}.backend = {d['backend']!r}; valid: {', '.join(BACKENDS)}")
+            changes["backend"] = d["backend"]
+        if "regularization" in d:
+            value = d["regularization"]
+            changes["regularization"] = None if value is None else _number(value, f"{where}.regularization", 1e-12, 1.0)
+        if "params" in d:
+            changes["params"] = _params(d["params"], f"{where}.params")
+        return replace(s, **changes)
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _params(value: Any, where: str) -> dict[str, float | str]:
+    if not isinstance(value, dict) or len(value) > 256:
+        raise ProtocolError(f"{where}: expected an object of at most 256 name: number or string pairs")
+    out: dict[str, float | str] = {}
+    for name, v in value.items():
+        if isinstance(v, str) and len(v) <= 4096:
+            out[name] = v
+        elif isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+            out[name] = float(v)
+        else:
+            raise ProtocolError(f"{where}.{name} = {v!r}: expected a finite number or a string")
+    return out

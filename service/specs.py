@@ -1,0 +1,76 @@
+"""Building a Context from uploaded files: the one place where an untrusted spec becomes a task.
+
+Spec documents go through ``etasl.document.loads`` (data only, size and node limits). Lua task files
+go through the Lua front-end (``etasl.lua``), which runs them in its sandbox with memory and
+instruction limits. Statecharts (``*.fsm.lua``) and robot descriptions (``.urdf``) are not task
+files. Nothing here executes Python from a file. The build runs in the context's own worker
+process, so a build that crashes or hangs takes nothing else with it.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Mapping, Sequence
+
+from etasl.context import Context
+from etasl.errors import SpecError
+
+from .protocol import SpecFile
+
+
+def task_files(files: Sequence[SpecFile], statechart: str | None = None) -> list[SpecFile]:
+    """The files that define the task, in upload order: not the statecharts (``*.fsm.lua`` and the one
+    named by the ``fsm`` setting), not the robot descriptions."""
+    return [f for f in files if f.name.endswith((".lua", ".json")) and not f.is_statechart and f.name != statechart]
+
+
+def build_context(files: Sequence[SpecFile], params: Mapping[str, object] | None = None,
+                  statechart: str | None = None) -> Context:
+    """A new Context from uploaded files; a SpecError names the file and what is wrong."""
+    task = task_files(files, statechart)
+    if not task:
+        names = ", ".join(f.name for f in files) or "none"
+        raise SpecError(f"no task file (.lua or a .json spec document) among the uploaded files: {names}")
+    documents = [f for f in task if f.name.endswith(".json")]
+    if documents:
+        if len(task) != 1:
+            raise SpecError(f"{documents[0].name}: a spec document is a whole context; upload it as the only "
+                            f"task file (task files: {', '.join(f.name for f in task)})")
+        return _document(documents[0])
+    return _lua(task, files, params or {})
+
+
+def _document(file: SpecFile) -> Context:
+    from etasl.document import loads
+
+    try:
+        return loads(file.text)
+    except SpecError as error:
+        raise SpecError(f"{file.name}: {error}") from None
+
+
+def lua_available() -> bool:
+    try:
+        from etasl.lua import load_lua_files  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _lua(task: list[SpecFile], files: Sequence[SpecFile], params: Mapping[str, object]) -> Context:
+    """Runs the Lua task files in the sandbox. They are written to a private directory first (with the
+    other uploaded files, so that a task can name an uploaded URDF) because the front-end reads files."""
+    if not lua_available():
+        raise SpecError(f"{task[0].name}: Lua task files need the Lua front-end (etasl.lua.load_lua_files), "
+                        "which this installation does not have; upload a spec document (.json) instead")
+    from etasl.lua import load_lua_files
+
+    with tempfile.TemporaryDirectory(prefix="etasl-upload-") as directory:
+        root = Path(directory)
+        for f in files:
+            (root / f.name).write_text(f.text, encoding="utf-8")
+        try:
+            return load_lua_files([root / f.name for f in task], dict(params), Context())
+        except SpecError as error:  # name the files as they were uploaded, not where they were written
+            raise SpecError(str(error).replace(f"{root}/", "")) from None

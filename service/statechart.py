@@ -1,0 +1,52 @@
+"""Statecharts of a context: an uploaded rFSM Lua file (``*.fsm.lua``) coupled to the controller.
+
+The statechart runs in the context's loop (``etasl.fsm.coordinator.Coordinator``): after each tick
+the monitors' events reach it and its entry and exit actions activate and deactivate groups, so
+the next tick solves the new active set. Only the Lua syntax is accepted from the network (it runs
+in the Lua sandbox); Python statechart files are never loaded by the service.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Sequence
+
+from etasl.errors import SpecError
+
+from .protocol import SpecFile
+
+if TYPE_CHECKING:
+    from etasl.controller import TaskController
+    from etasl.fsm.coordinator import Coordinator
+
+
+def statecharts_available() -> bool:
+    try:
+        from etasl.fsm.coordinator import Coordinator  # noqa: F401
+        from etasl.fsm.lua_loader import load_lua_statechart  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def find_statechart(files: Sequence[SpecFile], name: str) -> SpecFile:
+    for f in files:
+        if f.name == name:
+            if not name.endswith(".lua"):
+                raise SpecError(f"statechart {name}: a statechart is an rFSM Lua file (name it *.fsm.lua)")
+            return f
+    names = ", ".join(f.name for f in files if f.name.endswith(".lua")) or "none"
+    raise SpecError(f"statechart {name}: no such uploaded file (uploaded Lua files: {names})")
+
+
+def attach_statechart(controller: "TaskController", file: SpecFile) -> "Coordinator":
+    """Loads the statechart in the sandbox, couples it to the controller and enters its initial state."""
+    if not statecharts_available():
+        raise SpecError(f"statechart {file.name}: this installation has no rFSM Lua loader "
+                        "(etasl.fsm.lua_loader); statecharts cannot be attached")
+    from etasl.fsm.coordinator import Coordinator
+    from etasl.fsm.lua_loader import load_lua_statechart
+
+    coordinator = Coordinator(controller, load_lua_statechart(file.text, file.name))
+    if not coordinator.start():
+        raise SpecError(f"statechart {file.name}: {coordinator.error}")
+    return coordinator
