@@ -1,4 +1,4 @@
-"""All service benchmarks in one run, printed as the markdown table of service/README.md.
+"""All service benchmarks in one run, printed as the markdown table of benchmarks/README.md.
 
     .venv/bin/python benchmarks/service_run.py [--json out/service_bench.json] [--spin-us 0] [--realtime]
 

@@ -97,6 +97,7 @@ class TaskController:
         self._current: CompiledProblem | None = None
         self._current_version = -1
         self.native_threads: list = []
+        self._native_started: set[int] = set()
         self.native_errors: list[str] = []
         self._monitors = _MonitorState()
         self._seen_active: set[str] = set(ctx.groups.active)
@@ -176,10 +177,11 @@ class TaskController:
             problem = compile_problem(self.ctx, self.layout, rows, monitors, list(self.ctx.outputs.values()), columns)
             self._routes[id(problem)] = self._velocity_routes(problem)
             self._problems[key] = problem
-            if self.settings.native:
-                self._build_native(problem)
             self.compilations += 1
             self._freeze_initial_values()
+        if self.settings.native and id(problem) not in self._native_started:
+            self._native_started.add(id(problem))  # built when first used, not for sets compiled ahead
+            self._build_native(problem)
         self._current, self._current_version = problem, groups.version
         return problem
 

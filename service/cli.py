@@ -64,7 +64,7 @@ def rerun_target(values: list[str] | None) -> str | None:
 def add_serve_command(commands: argparse._SubParsersAction) -> None:
     serve = commands.add_parser("serve", help="run the controller service (contexts over Zenoh)",
                                 description="A long-running controller service: contexts uploaded, activated "
-                                            "and watched over Zenoh (see service/README.md for the key space).")
+                                            "and watched over Zenoh (see the README for the key space).")
     add_network_arguments(serve, serving=True)
     serve.add_argument("--store", metavar="DIR", help=f"where uploaded specs and settings are kept (default {default_store()})")
     serve.add_argument("--no-store", action="store_true", help="keep nothing on disk")

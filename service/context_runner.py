@@ -69,7 +69,8 @@ class ContextRuntime:
         self.settings = request.settings
         self.ctx = build_context(request.files, request.settings.params, request.settings.fsm)
         self.controller = TaskController(self.ctx, ControllerSettings(
-            backend=request.settings.backend, regularization=request.settings.regularization))
+            backend=request.settings.backend, regularization=request.settings.regularization,
+            native=request.settings.native))
         self.warnings: list[str] = []
         self._set_positions(request.positions)
         if request.active is not None and not request.settings.fsm:

@@ -95,7 +95,8 @@ class ContextSettings:
     """rate (Hz, up to 1 kHz), decimation (a state sample every n ticks), autostart, driver, robot
     (a robot name of example-robot-data or an uploaded ``.urdf`` file, for dashboards), fsm (an
     uploaded statechart file), event_postfix (events are sent as ``name@postfix``), backend,
-    regularization, diagnostics (constraint errors and monitor values in the state), params (for Lua)."""
+    regularization, native (generated C code for the QP data, built in the background; default on),
+    diagnostics (constraint errors and monitor values in the state), params (for Lua)."""
 
     rate: float = 100.0
     decimation: int = 10
@@ -106,6 +107,7 @@ class ContextSettings:
     event_postfix: str | None = None
     backend: str = "daqp"
     regularization: float | None = None
+    native: bool = True
     diagnostics: bool = True
     params: dict[str, float | str] = field(default_factory=dict)
 
@@ -123,7 +125,7 @@ class ContextSettings:
             changes["rate"] = _number(d["rate"], f"{where}.rate", 0.1, MAX_RATE)
         if "decimation" in d:
             changes["decimation"] = int(_number(d["decimation"], f"{where}.decimation", 1, 100000))
-        for name in ("autostart", "diagnostics"):
+        for name in ("autostart", "diagnostics", "native"):
             if name in d:
                 if not isinstance(d[name], bool):
                     raise ProtocolError(f"{where}.{name} = {d[name]!r}: expected true or false")
