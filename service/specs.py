@@ -64,13 +64,14 @@ def _lua(task: list[SpecFile], files: Sequence[SpecFile], params: Mapping[str, o
     if not lua_available():
         raise SpecError(f"{task[0].name}: Lua task files need the Lua front-end (etasl.lua.load_lua_files), "
                         "which this installation does not have; upload a spec document (.json) instead")
-    from etasl.lua import load_lua_files
+    from etasl.lua import LuaOptions, load_lua_files
 
     with tempfile.TemporaryDirectory(prefix="etasl-upload-") as directory:
         root = Path(directory)
         for f in files:
             (root / f.name).write_text(f.text, encoding="utf-8")
         try:
-            return load_lua_files([root / f.name for f in task], dict(params), Context())
+            options = LuaOptions(confine_files=True)
+            return load_lua_files([root / f.name for f in task], dict(params), Context(), options)
         except SpecError as error:  # name the files as they were uploaded, not where they were written
             raise SpecError(str(error).replace(f"{root}/", "")) from None

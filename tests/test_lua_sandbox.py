@@ -173,3 +173,24 @@ def test_the_worst_allowed_pattern_is_quick(tmp_path):
     start = time.process_time()
     load_lua_files([worst], {}, Context())
     assert time.process_time() - start < 1.0
+
+
+def test_a_confined_spec_reads_no_file_of_the_machine(tmp_path):
+    """With confine_files (as the service runs uploads) a spec learns nothing about other files:
+    only robots by name and files beside the spec are read."""
+    from etasl.context import Context
+
+    (tmp_path / "arm.urdf").write_text(
+        '<robot name="a"><link name="base"/><link name="tip"/><joint name="j" type="revolute">'
+        '<parent link="base"/><child link="tip"/><axis xyz="0 0 1"/>'
+        '<limit lower="-1" upper="1" velocity="1" effort="1"/></joint></robot>')
+    options = LuaOptions(confine_files=True)
+    for target in ("/etc/passwd", "../../etc/hostname", str(tmp_path.parent)):
+        spec = tmp_path / "probe.lua"
+        spec.write_text(f'require("context")\nlocal u = UrdfExpr()\nu:readFromFile("{target}")\n')
+        with pytest.raises(SpecError, match="reads only robots of example-robot-data by name"):
+            load_lua_files([spec], {}, Context(), options)
+    ok = tmp_path / "ok.lua"
+    ok.write_text('require("context")\nlocal u = UrdfExpr()\nu:readFromFile("arm.urdf")\n'
+                  'local v = UrdfExpr()\nv:readFromFile("panda")\n')
+    load_lua_files([ok], {}, Context(), options)

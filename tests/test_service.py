@@ -236,9 +236,11 @@ def test_a_restarted_service_restores_its_contexts(tmp_path):
             c.upload_document("idle", timed_events_context(), settings={"autostart": False})
             c.activate("demo", "+global.going_to_pos1")
             time.sleep(0.5)
+            events = []
+            c.subscribe_events("demo", events.append)
             c.activate("demo", "-global.going_to_pos1 +global.going_to_pos2")
-            wait_for(lambda: c.status("demo")["positions"]["q1"] != 0.3)
-            time.sleep(0.2)
+            # at rest at pos2 when the service stops, so the restored arm has nowhere to move
+            wait_for(lambda: any(e.name == "going_to_pos2.e_arrived" for e in events))
     stored = json.loads((store / "contexts" / "demo" / "state.json").read_text())
     with running_service(store) as second:
         with EtaslClient(second.network) as c:
@@ -247,7 +249,7 @@ def test_a_restarted_service_restores_its_contexts(tmp_path):
             assert demo["restored"] and demo["active"] == ["global", "global.going_to_pos2"]
             assert demo["rate"] == 200 and demo["version"] == 1
             start = wait_for(lambda: c.status("demo").get("positions"))
-            assert abs(start["q1"] - stored["positions"]["q1"]) < 0.05
+            assert abs(start["q1"] - stored["positions"]["q1"]) < 5e-3
             assert c.status("idle")["status"] == "stopped"
         assert any("demo: restored" in m and "going_to_pos2" in m for m in second.messages)
 

@@ -16,6 +16,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from ..context import Context
 from ..errors import SpecError
+from ..robot import ROBOTS
 from . import sandbox as sb
 from .bridge import Bridge
 from .diagnostics import SourceFiles, spec_error
@@ -48,6 +49,9 @@ class LuaOptions:
     max_seconds: float | None = sb.LuaLimits.max_seconds
     allow_local_require: bool = False
     print_sink: Callable[[str], None] | None = None
+    #: Read only files beside the spec files and robots of example-robot-data by name (a service
+    #: runs specs of others: they must not learn about the machine's other files).
+    confine_files: bool = False
 
     @property
     def limits(self) -> sb.LuaLimits:
@@ -113,12 +117,25 @@ class LuaSession:
         """A URDF path as the spec gives it: as is, else beside a spec file; robot names pass through."""
         if not isinstance(path, str):
             raise SpecError(f"readFromFile expects a file name, got {type(path).__name__}")
+        if self.options.confine_files:
+            return self._confined_file(path)
         if Path(path).is_file():
             return path
         for folder in self.folders:
             if (folder / path).is_file():
                 return str(folder / path)
         return path
+
+    def _confined_file(self, path: str) -> str:
+        """Only a robot name, or a file inside the spec files' folders (no way out of them)."""
+        if path in ROBOTS:
+            return path
+        for folder in self.folders:
+            candidate = (folder / path).resolve()
+            if candidate.is_relative_to(folder.resolve()) and candidate.is_file():
+                return str(candidate)
+        raise SpecError(f"readFromFile({path!r}): here a spec reads only robots of example-robot-data by name "
+                        f"({', '.join(sorted(ROBOTS)[:6])}, ...) and files uploaded with it")
 
     def resolve_param(self, name: Any) -> tuple[str, str]:
         """readFromParam: a parameter (--set name=file.urdf or XML text), else a robot of example-robot-data."""
