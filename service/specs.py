@@ -50,20 +50,9 @@ def _document(file: SpecFile) -> Context:
         raise SpecError(f"{file.name}: {error}") from None
 
 
-def lua_available() -> bool:
-    try:
-        from etasl.lua import load_lua_files  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 def _lua(task: list[SpecFile], files: Sequence[SpecFile], params: Mapping[str, object]) -> Context:
     """Runs the Lua task files in the sandbox. They are written to a private directory first (with the
     other uploaded files, so that a task can name an uploaded URDF) because the front-end reads files."""
-    if not lua_available():
-        raise SpecError(f"{task[0].name}: Lua task files need the Lua front-end (etasl.lua.load_lua_files), "
-                        "which this installation does not have; upload a spec document (.json) instead")
     from etasl.lua import LuaOptions, load_lua_files
 
     with tempfile.TemporaryDirectory(prefix="etasl-upload-") as directory:

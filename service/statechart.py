@@ -19,15 +19,6 @@ if TYPE_CHECKING:
     from etasl.fsm.coordinator import Coordinator
 
 
-def statecharts_available() -> bool:
-    try:
-        from etasl.fsm.coordinator import Coordinator  # noqa: F401
-        from etasl.fsm.lua_loader import load_lua_statechart  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 def find_statechart(files: Sequence[SpecFile], name: str) -> SpecFile:
     for f in files:
         if f.name == name:
@@ -40,9 +31,6 @@ def find_statechart(files: Sequence[SpecFile], name: str) -> SpecFile:
 
 def attach_statechart(controller: "TaskController", file: SpecFile) -> "Coordinator":
     """Loads the statechart in the sandbox, couples it to the controller and enters its initial state."""
-    if not statecharts_available():
-        raise SpecError(f"statechart {file.name}: this installation has no rFSM Lua loader "
-                        "(etasl.fsm.lua_loader); statecharts cannot be attached")
     from etasl.fsm.coordinator import Coordinator
     from etasl.fsm.lua_loader import load_lua_statechart
 

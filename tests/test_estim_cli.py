@@ -1,7 +1,6 @@
 """The offline calibration job: etasl simulate-measurements and etasl calibrate."""
 
 import csv
-import importlib.util
 import json
 from pathlib import Path
 
@@ -25,11 +24,10 @@ def trajectory(path, n=25, seed=0):
     return path
 
 
-NEEDS_PYARROW = pytest.mark.skipif(importlib.util.find_spec("pyarrow") is None, reason="Parquet needs pyarrow")
 
 
 @pytest.mark.parametrize("spec, suffix", [("table.lua", ".csv"),
-                                         pytest.param("table.py", ".parquet", marks=NEEDS_PYARROW)])
+                                         ("table.py", ".parquet")])
 def test_simulate_then_calibrate_writes_the_result_and_the_plot(tmp_path, capsys, spec, suffix):
     data = tmp_path / f"data{suffix}"
     code = main(["simulate-measurements", str(EXAMPLES / spec), "--trajectory", str(trajectory(tmp_path / "t.csv")),

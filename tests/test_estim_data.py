@@ -1,7 +1,5 @@
 """Data files of robot values and measurements: CSV and Parquet, and errors that name the row and column."""
 
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,15 +9,7 @@ from etasl.estimators import DataError, Meas, Estimator
 from etasl.estimators.data import load_data, write_data
 from etasl.estimators.simulate import simulate_measurements
 from etasl.expr import vector
-
-EXAMPLES = Path(__file__).parents[1] / "examples" / "estimators"
-
-
-def example(name):
-    spec = importlib.util.spec_from_file_location(f"estim_example_{name}", EXAMPLES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from estimator_examples import example
 
 
 TABLE = example("table")
@@ -40,10 +30,9 @@ def write_csv(path, header, rows):
     return path
 
 
-NEEDS_PYARROW = pytest.mark.skipif(importlib.util.find_spec("pyarrow") is None, reason="Parquet needs pyarrow")
 
 
-@pytest.mark.parametrize("suffix", [".csv", pytest.param(".parquet", marks=NEEDS_PYARROW)])
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
 def test_a_written_file_reads_back_with_empty_cells_as_not_measured(tmp_path, suffix):
     spec, path, simulation = table_file(tmp_path, "data" + suffix)
     data = load_data(spec, path)

@@ -1,7 +1,5 @@
 """Problems the data cannot determine are reported (variables and directions), without a crash."""
 
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 
@@ -10,15 +8,7 @@ from etasl.estimators import Estimator, Meas
 from etasl.estimators.batch import smooth
 from etasl.estimators.data import from_arrays
 from etasl.estimators.simulate import simulate_measurements
-
-EXAMPLES = Path(__file__).parents[1] / "examples" / "estimators"
-
-
-def example(name):
-    spec = importlib.util.spec_from_file_location(f"estim_example_{name}", EXAMPLES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from estimator_examples import example
 
 
 TABLE = example("table")

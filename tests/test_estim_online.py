@@ -1,7 +1,5 @@
 """Online estimation beside a task: the seed's conveyor, and the recursive estimator against the batch."""
 
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,15 +10,7 @@ from etasl.estimators.batch import smooth
 from etasl.estimators.online import OnlineEstimation, RecursiveEstimator, filter_data, simulate_with_estimator
 from etasl.estimators.simulate import simulate_measurements
 from etasl.controller import TaskController
-
-EXAMPLES = Path(__file__).parents[1] / "examples" / "estimators"
-
-
-def example(name):
-    spec = importlib.util.spec_from_file_location(f"estim_example_{name}", EXAMPLES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from estimator_examples import example
 
 
 CONVEYOR = example("conveyor")

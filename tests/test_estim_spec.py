@@ -1,8 +1,6 @@
 """The estimator language: Meas{}, Estimator{}, the seed's defaults, override order and rules (Python and Lua)."""
 
-import importlib.util
 import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,15 +11,7 @@ from etasl.errors import SpecError
 from etasl.estimators import Estimator, EstimatorSpecError, Meas, estimators_of, get_estimator
 from etasl.expr import constant, rot_x, vector
 from etasl.lua import load_lua_files
-
-EXAMPLES = Path(__file__).parents[1] / "examples" / "estimators"
-
-
-def example(name):
-    spec = importlib.util.spec_from_file_location(f"estim_example_{name}", EXAMPLES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from estimator_examples import EXAMPLES, example
 
 
 def simple(ctx=None, **estimator_fields):

@@ -5,14 +5,12 @@ import json
 import threading
 import time
 
-import pytest
+import rerun
 
-rerun = pytest.importorskip("rerun")
-
-from etasl.cli import main  # noqa: E402
-from etasl.clients.client import EtaslClient  # noqa: E402
-from etasl.document import dumps  # noqa: E402
-from etasl.service.testing import endpoint, positioning_context, running_service, wait_for  # noqa: E402
+from etasl.cli import main
+from etasl.clients.client import EtaslClient
+from etasl.document import dumps
+from etasl.service.testing import endpoint, positioning_context, running_service, wait_for
 
 ARM_URDF = """<?xml version="1.0"?>
 <robot name="planar_arm">

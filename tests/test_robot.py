@@ -24,10 +24,7 @@ from etasl.robot import (
     link_frames,
 )
 
-try:
-    from etasl.context import Context
-except ImportError:  # the context is optional for these tests: a recording stand-in replaces it
-    Context = None
+from etasl.context import Context
 
 
 @functools.cache
@@ -395,7 +392,6 @@ def test_unknown_link_lists_close_matches():
         UrdfExpr().addTransform("ee", "panda_hand", "panda_link0")
 
 
-@pytest.mark.skipif(Context is None, reason="etasl.context is not available")
 def test_get_expressions_with_the_real_context():
     ctx = Context()
     urdf = UrdfExpr(velocity_scale=0.8)

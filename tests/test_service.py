@@ -16,8 +16,6 @@ from etasl.clients.client import ClientError, EtaslClient
 from etasl.errors import EtaslError
 from etasl.service.config import NetworkConfig, open_session
 from etasl.service.errors import ServiceError
-from etasl.service.statechart import statecharts_available
-from etasl.service.specs import lua_available
 from etasl.service.testing import (client_network, endpoint, free_port, positioning_context, running_service,
                                    timed_events_context, wait_for)
 
@@ -128,7 +126,6 @@ def test_a_bad_upload_is_refused_while_another_context_keeps_ticking(client, ser
     assert sorted(os.listdir(served.service.store.contexts)) == ["good"]
 
 
-@pytest.mark.skipif(not lua_available(), reason="the Lua front-end is not installed")
 def test_a_hostile_lua_upload_is_stopped_by_the_sandbox_and_changes_nothing(client):
     client.upload_document("good", positioning_context(), settings={"rate": 200})
     before = ticks(client, "good")
@@ -347,7 +344,6 @@ def _certificates(directory):
     return ca, cert, key
 
 
-@pytest.mark.skipif(not (lua_available() and statecharts_available()), reason="Lua or the rFSM loader is missing")
 def test_a_lua_task_with_its_statechart(client):
     events = []
     client.subscribe_events("pr2", events.append)
@@ -361,7 +357,6 @@ def test_a_lua_task_with_its_statechart(client):
     assert client.status("pr2")["settings"]["fsm"] is None
 
 
-@pytest.mark.skipif(not lua_available(), reason="the Lua front-end is not installed")
 def test_a_build_that_takes_too_long_is_stopped_and_refused(tmp_path):
     from etasl.service.config import Limits
 
