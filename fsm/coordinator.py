@@ -102,6 +102,11 @@ class Coordinator:
         self.controller.halt(self.error)
         return False
 
+    def resume(self, leaf: str) -> None:
+        """Instead of :meth:`start`: continues a stored statechart in its active leaf (no entry action
+        runs; the context's groups were restored with it)."""
+        self.statechart.restore(leaf)
+
     def tick(self, dt: float) -> TickResult:
         """One controller tick, then the statechart reacts to its events (see the module docstring)."""
         result = self.controller.tick(dt)

@@ -174,6 +174,32 @@ class Statechart:
         self._fired: set[str] = set()
         self.error = None
 
+    def restore(self, leaf: str) -> None:
+        """Puts the statechart in the configuration from the root down to ``leaf``, as it was when it
+        was stored (a service restart): no entry action runs, since the task's groups are restored
+        with it; time events start counting now; a leaf without ``doo`` counts as completed (its
+        ``e_done`` was consumed before), a leaf with one starts its ``doo`` afresh."""
+        node = self.machine.node(leaf)
+        if not isinstance(node, MState) or not node.is_leaf:
+            raise FsmError(f"restore: {leaf!r} is not a leaf state of the statechart")
+        self.reset()
+        self._queue.clear()
+        chain = []
+        while node is not None:
+            chain.append(node)
+            node = node.parent
+        now = self.now()
+        for state in reversed(chain):
+            self._active.add(state)
+            if state.parent is not None:
+                self._actchild[state.parent] = state
+            for event in state.time_events:
+                self._timers[event.name] = now
+        self._act_leaf = chain[0]
+        if chain[0].doo is None:
+            self._done.add(chain[0])
+        self._record("restore", chain[0].fqn)
+
     def send_events(self, *events: str) -> None:
         """Queues events for the next step."""
         for event in events:

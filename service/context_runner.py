@@ -50,6 +50,7 @@ class BuildRequest:
     active: list[str] | None = None  # groups to restore (None: the spec's own initial groups)
     running: bool = True
     restored: bool = False
+    fsm_state: str | None = None  # the statechart's stored active leaf (None: enter its initial state)
 
 
 @dataclass(frozen=True)
@@ -73,11 +74,12 @@ class ContextRuntime:
             native=request.settings.native))
         self.warnings: list[str] = []
         self._set_positions(request.positions)
-        if request.active is not None and not request.settings.fsm:
+        resume = request.fsm_state if request.settings.fsm else None
+        if request.active is not None and (resume or not request.settings.fsm):
             self._restore_groups(request.active)
         self.coordinator = None
         if request.settings.fsm:
-            self._attach(request.settings.fsm)
+            self._attach(request.settings.fsm, resume)
         self.controller.initialize()
         self.diagnostics = Diagnostics(self.controller)
         self.precompiled = self._precompile(PRECOMPILE_SECONDS)
@@ -125,8 +127,8 @@ class ContextRuntime:
             groups.restore(initial)
         return done
 
-    def _attach(self, name: str) -> None:
-        self.coordinator = attach_statechart(self.controller, find_statechart(self.files, name))
+    def _attach(self, name: str, state: str | None = None) -> None:
+        self.coordinator = attach_statechart(self.controller, find_statechart(self.files, name), state)
         self.warnings += list(self.coordinator.warnings)
 
     def summary(self) -> dict[str, Any]:

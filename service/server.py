@@ -290,7 +290,7 @@ class Service:
                              state=state, restored=True)
         running = bool(state.get("running", stored.settings.autostart))
         request = BuildRequest(stored.name, stored.files, stored.settings, dict(state.get("positions", {})),
-                               state.get("active"), running, restored=True)
+                               state.get("active"), running, restored=True, fsm_state=state.get("fsm_state"))
         try:
             self._build(entry, request)
         except EtaslError as error:

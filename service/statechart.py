@@ -29,12 +29,20 @@ def find_statechart(files: Sequence[SpecFile], name: str) -> SpecFile:
     raise SpecError(f"statechart {name}: no such uploaded file (uploaded Lua files: {names})")
 
 
-def attach_statechart(controller: "TaskController", file: SpecFile) -> "Coordinator":
-    """Loads the statechart in the sandbox, couples it to the controller and enters its initial state."""
+def attach_statechart(controller: "TaskController", file: SpecFile, state: str | None = None) -> "Coordinator":
+    """Loads the statechart in the sandbox and couples it to the controller; it enters its initial
+    state, or continues in the stored active leaf ``state`` (a restored context)."""
     from etasl.fsm.coordinator import Coordinator
+    from etasl.fsm.errors import FsmError
     from etasl.fsm.lua_loader import load_lua_statechart
 
     coordinator = Coordinator(controller, load_lua_statechart(file.text, file.name))
+    if state:
+        try:
+            coordinator.resume(state)
+            return coordinator
+        except FsmError as error:
+            raise SpecError(f"statechart {file.name}: the stored state cannot be restored: {error}") from None
     if not coordinator.start():
         raise SpecError(f"statechart {file.name}: {coordinator.error}")
     return coordinator

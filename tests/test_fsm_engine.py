@@ -450,3 +450,31 @@ def test_journal_records_events_entries_exits_and_effects():
     assert kinds == [("event", "e_init_fsm"), ("enter", "root"), ("enter", "root.a"), ("event", "e_done@root.a"),
                      ("event", "e"), ("exit", "root.a"), ("effect", "transition root.a -> root.b (e)"),
                      ("enter", "root.b"), ("event", "e_done@root.b")]
+
+
+# --- restoring a stored configuration (a service restart) ----------------------------------------
+def test_a_restored_statechart_continues_in_its_leaf_without_running_entry_actions():
+    log = Log()
+    root = state(
+        trans(src="initial", tgt="outer"),
+        trans(src="outer", tgt="away", events=["e_leave"]),
+        outer=log.state("outer", trans(src="initial", tgt="a"), trans(src="a", tgt="b", events=["e_next"]),
+                        a=log.state("a"), b=log.state("b")),
+        away=log.state("away"),
+    )
+    sc = Statechart(build(root))
+    sc.restore("root.outer.b")
+    assert sc.active_configuration() == ["root", "root.outer", "root.outer.b"] and log == []
+    assert sc.is_done("root.outer.b")  # a leaf without doo has completed
+    sc.send_events("e_leave")
+    sc.run()
+    assert sc.active_leaf == "root.away"
+    assert log == ["exit b", "exit outer", "entry away"]
+
+
+def test_restoring_a_state_that_is_not_a_leaf_is_refused():
+    from etasl.fsm.errors import FsmError
+
+    root = state(trans(src="initial", tgt="outer"), outer=state(trans(src="initial", tgt="a"), a=state()))
+    with pytest.raises(FsmError, match="not a leaf"):
+        Statechart(build(root)).restore("root.outer")

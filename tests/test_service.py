@@ -378,3 +378,23 @@ def test_a_context_whose_worker_dies_says_so_and_reset_restarts_it(client):
     assert client.status("other")["status"] == "running"
     assert client.control("victim", "reset") == "context victim reset"
     wait_for(lambda: client.status("victim")["status"] == "running" and not client.status("victim")["error"])
+
+
+def test_a_restarted_service_continues_a_statechart_in_its_state(tmp_path):
+    """Restored as it was: the statechart stays in its active leaf (no entry action runs again) with
+    its state's groups active, and goes on reacting to the monitors' events."""
+    store = tmp_path / "store"
+    files = [EXAMPLES / "fsm" / "positioning.lua", EXAMPLES / "fsm" / "positioning_fsm.lua"]
+    with running_service(store) as first:
+        with EtaslClient(first.network) as c:
+            c.upload("pr2", files, settings={"fsm": "positioning_fsm.lua", "rate": 100})
+            wait_for(lambda: c.status("pr2")["fsm"]["state"] == "root.going_to_pos2", timeout=30)
+            c.control("pr2", "stop")
+    with running_service(store) as second:
+        with EtaslClient(second.network) as c:
+            wait_for(lambda: c.status("pr2").get("status") in ("running", "stopped"))
+            status = c.status("pr2")
+            assert status["fsm"]["state"] == "root.going_to_pos2"
+            assert "global.going_to_pos2" in status["active"] and "global.going_to_pos1" not in status["active"]
+            c.control("pr2", "start")
+            wait_for(lambda: c.status("pr2")["fsm"]["state"] == "root.going_to_pos1", timeout=30)
