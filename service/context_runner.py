@@ -294,11 +294,17 @@ def wait_until(deadline: float, spin: float) -> None:
         pass
 
 
+#: Commands (activations, controls) waiting for the next tick at most; more are refused.
+MAX_PENDING = 1024
+
+
 class RateLoop:
     """Runs a ContextRuntime at its rate until stopped; commands come through ``commands``.
 
     ``commands`` is a deque of callables (``runtime -> None``) appended by other threads (Zenoh
-    callbacks, the pipe to the service); the loop runs them between ticks, in order.
+    callbacks, the pipe to the service) through :meth:`submit`; the loop runs them between ticks, in
+    order. Input values go to ``inputs`` (channel -> newest value): a signal's newest sample is all a
+    tick needs, so a flood of inputs costs one assignment each, not a queue that grows.
     ``publish(events, runtime, start)`` is called after each tick that produced events (``start``: the
     tick's start on the monotonic clock); ``sample(runtime)`` every ``decimation`` ticks.
     """
@@ -309,6 +315,7 @@ class RateLoop:
                  on_overload: Callable[[int, int], None] | None = None):
         self.runtime = runtime
         self.commands: collections.deque[Callable[[ContextRuntime], None]] = collections.deque()
+        self.inputs: dict[str, Callable[[ContextRuntime], None]] = {}
         self.publish, self.sample, self.spin = publish, sample, spin
         self.on_overload = on_overload  # (reason) of a second in which the loop could not keep its rate
         self.stats = DeadlineStats(runtime.settings.period)
@@ -316,13 +323,24 @@ class RateLoop:
         self.phase = 0.0  # where in the period this loop's deadlines lie (a fraction, see next_slot)
         self._window = (0.0, 0.0, 0, 0)  # start of the window; busy time, late and all ticks at its start
 
+    def submit(self, command: Callable[[ContextRuntime], None]) -> bool:
+        """Queues a command for the next tick; False (refused) when MAX_PENDING commands wait already."""
+        if len(self.commands) >= MAX_PENDING:
+            return False
+        self.commands.append(command)
+        return True
+
     def _apply_commands(self) -> None:
+        for channel in list(self.inputs):  # in arrival order of the channels
+            self._run(self.inputs.pop(channel))
         while self.commands:
-            command = self.commands.popleft()
-            try:
-                command(self.runtime)
-            except Exception:  # commands report their own errors (reply or log); the loop goes on
-                pass
+            self._run(self.commands.popleft())
+
+    def _run(self, command: Callable[[ContextRuntime], None]) -> None:
+        try:
+            command(self.runtime)
+        except Exception:  # commands report their own errors (reply or log); the loop goes on
+            pass
 
     def _check_overload(self, now: float) -> None:
         """Once a second: tells ``on_overload`` when the loop spent more than 90 % of it ticking (its

@@ -179,8 +179,8 @@ class Worker:
     def _on_activate_get(self, query: Any) -> None:
         """A get with a command applies it and replies once applied; without one it replies the active groups."""
         if query.payload is None:
-            self.loop.commands.append(lambda runtime: self._answer(
-                query, True, "active: " + " ".join(runtime.ctx.active_group_names())))
+            self._submit(lambda runtime: self._answer(
+                query, True, "active: " + " ".join(runtime.ctx.active_group_names())), query)
             return
         self._enqueue_activate(query.payload.to_bytes(), query)
 
@@ -198,7 +198,13 @@ class Worker:
                 self._answer(query, False, f"activate {cmd!r}: {error}")
             self._persist_if_changed()
 
-        self.loop.commands.append(apply)
+        self._submit(apply, query)
+
+    def _submit(self, command: Callable[[ContextRuntime], None], query: Any) -> None:
+        """Queues a command from the network; a flood beyond the loop's bound is refused, not queued."""
+        if not self.loop.submit(command):
+            self._answer(query, False, f"context {self.name}: too many commands waiting for the next tick; "
+                                       "this one is refused")
 
     def _on_input(self, sample: Any) -> None:
         try:
@@ -214,7 +220,7 @@ class Worker:
             except EtaslError as error:
                 self._log(f"input {channel!r}: {error}")
 
-        self.loop.commands.append(apply)
+        self.loop.inputs[channel] = apply  # the newest value of a channel replaces an unapplied one
 
     def _answer(self, query: Any, ok: bool, text: str) -> None:
         """Replies to a query, or (for a put, which has no reply) logs an error."""

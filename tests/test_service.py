@@ -398,3 +398,25 @@ def test_a_restarted_service_continues_a_statechart_in_its_state(tmp_path):
             assert "global.going_to_pos2" in status["active"] and "global.going_to_pos1" not in status["active"]
             c.control("pr2", "start")
             wait_for(lambda: c.status("pr2")["fsm"]["state"] == "root.going_to_pos1", timeout=30)
+
+
+def test_a_flood_of_commands_is_bounded_and_inputs_keep_only_their_newest_value():
+    """Network commands wait in a bounded queue (more are refused); an input keeps one pending value."""
+    from etasl.service.context_runner import MAX_PENDING, RateLoop
+
+    class Runtime:
+        class settings:
+            period = 0.01
+
+        def __init__(self):
+            self.applied = []
+
+    runtime = Runtime()
+    loop = RateLoop(runtime, publish=lambda *a: None, sample=lambda r: None)
+    accepted = sum(loop.submit(lambda r, k=k: r.applied.append(k)) for k in range(MAX_PENDING + 10))
+    assert accepted == MAX_PENDING
+    for value in range(1000):
+        loop.inputs["offset"] = lambda r, v=value: r.applied.append(("offset", v))
+    loop._apply_commands()
+    assert runtime.applied[0] == ("offset", 999) and len(runtime.applied) == MAX_PENDING + 1
+    assert not loop.commands and not loop.inputs
