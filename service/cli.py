@@ -77,12 +77,15 @@ def add_serve_command(commands: argparse._SubParsersAction) -> None:
     serve.add_argument("--max-contexts", type=int, default=Limits.contexts, help="most contexts held")
     serve.add_argument("--build-timeout", type=float, default=Limits.build_seconds,
                        help="seconds a spec may take to build before it is refused")
+    serve.add_argument("--worker-memory", type=float, default=Limits.worker_bytes / 2**20, metavar="MIB",
+                       help="address space of each context's worker process in MiB (default 4096)")
     serve.add_argument("--spare-workers", type=int, default=1, help="worker processes started ahead (default 1)")
     serve.set_defaults(run=run_serve)
 
 
 def config_from_args(args: argparse.Namespace) -> ServiceConfig:
-    limits = Limits(upload_bytes=args.max_upload_bytes, contexts=args.max_contexts, build_seconds=args.build_timeout)
+    limits = Limits(upload_bytes=args.max_upload_bytes, contexts=args.max_contexts, build_seconds=args.build_timeout,
+                    worker_bytes=int(args.worker_memory * 2**20))
     store = None if args.no_store else Path(args.store) if args.store else default_store()
     return ServiceConfig(network=network_from_args(args, serving=True), prefix=args.prefix, store=store, limits=limits,
                          spin_us=args.spin_us, realtime=args.realtime, spare_workers=args.spare_workers,

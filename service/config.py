@@ -132,6 +132,7 @@ class Limits:
     message_bytes: int = 64 * 2**10  # activate, control and input payloads
     contexts: int = 64
     build_seconds: float = 60.0  # a build (parsing, compiling, initializing) that takes longer is killed
+    worker_bytes: int = 4 * 2**30  # address space of a context's worker process (a build beyond it fails)
 
 
 def default_store() -> Path:

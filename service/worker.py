@@ -19,6 +19,7 @@ import gc
 import json
 import os
 import queue
+import resource
 import signal
 import threading
 import time
@@ -59,6 +60,7 @@ def main(fd: int) -> None:
         return
     if message[0] != "build":
         return
+    _limit_memory(params.limits.worker_bytes)
     request: BuildRequest = message[1]
     try:
         runtime = ContextRuntime(request)
@@ -74,6 +76,15 @@ def main(fd: int) -> None:
         conn.send(("build_error", f"the worker cannot reach the service: {error}"))
         return
     Worker(conn, session, params, runtime).serve()
+
+
+def _limit_memory(limit: int) -> None:
+    """Caps this worker's address space: a spec that builds huge graphs fails its own build with a
+    MemoryError (reported as a build error) instead of pressing on the machine and the other contexts."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    if hard != resource.RLIM_INFINITY:
+        limit = min(limit, hard)
+    resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
 
 
 def _reduce_timer_slack() -> None:

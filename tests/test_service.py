@@ -420,3 +420,11 @@ def test_a_flood_of_commands_is_bounded_and_inputs_keep_only_their_newest_value(
     loop._apply_commands()
     assert runtime.applied[0] == ("offset", 999) and len(runtime.applied) == MAX_PENDING + 1
     assert not loop.commands and not loop.inputs
+
+
+def test_a_worker_cannot_grow_beyond_its_memory_limit():
+    """The cap set in each worker before it builds a spec: an allocation beyond it fails there."""
+    code = ("import numpy as np\nfrom etasl.service.worker import _limit_memory\n_limit_memory(1536 * 2**20)\n"
+            "try:\n    np.ones(2 * 2**30 // 8)\nexcept MemoryError:\n    print('refused')\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.stdout.strip() == "refused", done.stderr
