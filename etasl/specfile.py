@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.util
 import inspect
 from pathlib import Path
+from types import ModuleType
 from typing import Mapping
 
 from .context import Context
@@ -30,12 +31,18 @@ def parse_settings(pairs: list[str]) -> dict[str, object]:
     return params
 
 
-def load_python_spec(path: Path, ctx: Context, params: Mapping[str, object]) -> None:
-    module_spec = importlib.util.spec_from_file_location(f"etasl_spec_{path.stem}", path)
+def import_file(path: Path, prefix: str, error: type[Exception] = SpecError) -> ModuleType:
+    """A local (trusted) Python file as a module named ``<prefix>_<stem>``."""
+    module_spec = importlib.util.spec_from_file_location(f"{prefix}_{path.stem}", path)
     if module_spec is None or module_spec.loader is None:
-        raise SpecError(f"{path}: cannot be loaded as a Python file")
+        raise error(f"{path}: cannot be loaded as a Python file")
     module = importlib.util.module_from_spec(module_spec)
     module_spec.loader.exec_module(module)
+    return module
+
+
+def load_python_spec(path: Path, ctx: Context, params: Mapping[str, object]) -> None:
+    module = import_file(path, "etasl_spec")
     function = getattr(module, "spec", None)
     if not callable(function):
         raise SpecError(f"{path}: a Python spec must define a function spec(ctx) or spec(ctx, params)")

@@ -7,8 +7,9 @@ sandbox of task specs (see :mod:`etasl.fsm.lua_loader`).
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
+
+from etasl.specfile import import_file
 
 from .errors import FsmError, FsmModelError
 from .model import State
@@ -29,11 +30,7 @@ def load_statechart(path: str | Path) -> State:
 
 
 def _load_python(path: Path) -> State:
-    module_spec = importlib.util.spec_from_file_location(f"etasl_statechart_{path.stem}", path)
-    if module_spec is None or module_spec.loader is None:
-        raise FsmError(f"{path}: cannot be loaded as a Python file")
-    module = importlib.util.module_from_spec(module_spec)
-    module_spec.loader.exec_module(module)
+    module = import_file(path, "etasl_statechart", FsmError)
     function = getattr(module, "statechart", None)
     if not callable(function):
         raise FsmError(f"{path}: a Python statechart file must define a function statechart() returning its root state")
