@@ -10,6 +10,7 @@ Non-scalar constraints take only ``target`` (equality) and one controller for bo
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass
 from typing import Any, Mapping
@@ -177,8 +178,11 @@ def _controllers(fields: Mapping[str, Any], where: str) -> tuple[Controller, Con
     for key in params:
         base = key.removesuffix("_lower").removesuffix("_upper")
         if base not in known:
-            valid = ", ".join(CONSTRAINT_FIELDS[1:] + tuple(sorted(known)))
-            raise SpecError(f"{where}: unknown field '{key}'; valid fields: {valid} (a controller parameter may end in _lower or _upper)")
+            names = CONSTRAINT_FIELDS[1:] + tuple(sorted(known))
+            close = difflib.get_close_matches(key, names, n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            raise SpecError(f"{where}: unknown field '{key}'{hint} Valid fields: {', '.join(names)} "
+                            "(a controller parameter may end in _lower or _upper)")
 
     def side(kind, suffix: str) -> Controller:
         labels = {k: f"{k}{suffix}" if f"{k}{suffix}" in params else k

@@ -47,7 +47,7 @@ def refused(fn, *fragments: str) -> SpecError:
 
 # --- Constraint{}: refused input ------------------------------------------------------------------
 def test_unknown_field_is_refused_by_name(ctx, q):
-    refused(lambda: ctx.constraint(name="c", expr=q, traget=1.0), "'c'", "traget", "target")
+    refused(lambda: ctx.constraint(name="c", expr=q, traget=1.0), "'c'", "unknown field 'traget'", "did you mean 'target'?")
 
 
 def test_missing_expr_is_refused(ctx):
