@@ -5,7 +5,7 @@ The model of a vector f (dimension D = N * dof) with q hidden shape parameters x
     f = H x + b + eps,    x ~ N(0, I_q),    eps ~ N(0, sigma^2 I_D)
     =>  f ~ N(b, C),      C = H H^T + sigma^2 I.
 
-Maximum likelihood in closed form (Tipping & Bishop 1999), from the n sample vectors f_i:
+Maximum likelihood in closed form, from the n sample vectors f_i:
 
     b       = (1/n) sum f_i                                  the sample mean
     S       = (1/n) sum (f_i - b)(f_i - b)^T = U diag(lambda) U^T,   lambda_1 >= lambda_2 >= ...
