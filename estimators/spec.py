@@ -95,6 +95,19 @@ class Measurement:
         return dataclasses.replace(self, cov=parse_covariance(cov, self.size, where, positive=True))
 
 
+def _declaration(kind: str, fields: Mapping[str, Any] | None, keywords: Mapping[str, Any],
+                 valid: Sequence[str]) -> tuple[dict[str, Any], Any, str]:
+    """The given fields of a Meas{} or Estimator{} (None means not given), its name, and how errors
+    name it; an unknown field is refused by name."""
+    given = {k: v for k, v in {**dict(fields or {}), **keywords}.items() if v is not None}
+    name = given.get("name")
+    where = f"{kind} '{name}'" if isinstance(name, str) else kind
+    unknown = sorted(set(given) - set(valid))
+    if unknown:
+        raise EstimatorSpecError(f"{where}: unknown field '{unknown[0]}'; valid fields: {', '.join(valid)}")
+    return given, name, where
+
+
 def Meas(fields: Mapping[str, Any] | None = None, /, **keywords: Any) -> Measurement:
     """Meas{name=, typeName=, model=, cov=}: a measurement or a measurement constraint.
 
@@ -102,13 +115,7 @@ def Meas(fields: Mapping[str, Any] | None = None, /, **keywords: Any) -> Measure
     ``cov`` a scalar (times the identity), a list of m variances, m*m values in row-major order, or
     an m x m matrix. Without ``cov`` the covariance is very small (a near-hard row).
     """
-    given = {**dict(fields or {}), **keywords}
-    given = {k: v for k, v in given.items() if v is not None}
-    name = given.get("name")
-    where = f"Meas '{name}'" if isinstance(name, str) else "Meas"
-    unknown = sorted(set(given) - set(MEAS_FIELDS))
-    if unknown:
-        raise EstimatorSpecError(f"{where}: unknown field '{unknown[0]}'; valid fields: {', '.join(MEAS_FIELDS)}")
+    given, name, where = _declaration("Meas", fields, keywords, MEAS_FIELDS)
     if not isinstance(name, str) or not name or "." in name:
         raise EstimatorSpecError(f"{where}: field name = {name!r} must be a non-empty string without '.'")
     type_name_ = given.get("typeName", MEASUREMENT)
@@ -218,13 +225,7 @@ _REGISTRY: "weakref.WeakKeyDictionary[Context, dict[str, EstimatorSpec]]" = weak
 def Estimator(fields: Mapping[str, Any] | None = None, /, **keywords: Any) -> EstimatorSpec:
     """Estimator{context=, name=, uncertaintyVar=, ...}: validates, applies the override order and
     registers the estimator with its context (see :func:`estimators_of`)."""
-    given = {**dict(fields or {}), **keywords}
-    given = {k: v for k, v in given.items() if v is not None}
-    name = given.get("name")
-    where = f"Estimator '{name}'" if isinstance(name, str) else "Estimator"
-    unknown = sorted(set(given) - set(ESTIMATOR_FIELDS))
-    if unknown:
-        raise EstimatorSpecError(f"{where}: unknown field '{unknown[0]}'; valid fields: {', '.join(ESTIMATOR_FIELDS)}")
+    given, name, where = _declaration("Estimator", fields, keywords, ESTIMATOR_FIELDS)
     ctx = given.get("context")
     if not isinstance(ctx, Context):
         raise EstimatorSpecError(f"{where}: field context must be the task specification context, got "
