@@ -14,8 +14,8 @@ For each configuration, in one process:
   phases in which the machine is slower (other load) affect them alike. Each block starts with one
   untimed tick: the first tick after a switch runs 2-4x slower on caches the others have cooled.
 
-A second, instrumented run of daqp with native code splits a tick into evaluate / objective assembly /
-QP solve (DAQP's own update and solve, and the wrapper around them) / the rest; it runs in interleaved
+A second, instrumented run of daqp with native code splits a tick into evaluate (the compiled function
+gives H and g too) / QP solve (DAQP's own update and solve, and the wrapper around them) / the rest; it runs in interleaved
 blocks with an uninstrumented controller, whose median shows what the timers themselves cost.
 
 Run alone:  .venv/bin/python benchmarks/demonstrator_tick.py [--ticks 10000]
@@ -24,18 +24,16 @@ Run alone:  .venv/bin/python benchmarks/demonstrator_tick.py [--ticks 10000]
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import time
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable
 
 import numpy as np
 
 # Imported before any timing: the build time excludes Python import time.
 import etasl.geometric  # noqa: F401  (used by the demonstrator)
 import etasl.robot_definitions  # noqa: F401
-import etasl.solver.velocity_qp as velocity_qp
 import etasl.tasklib  # noqa: F401
 from etasl.controller import ControllerSettings, TaskController
 from etasl.specfile import load_spec_files
@@ -161,22 +159,6 @@ class TimedModel:
         self.solve = stopwatch.wrap("daqp_solve", model.solve)
 
 
-@contextlib.contextmanager
-def timed_objective(problem, stopwatch: Stopwatch) -> Iterator[None]:
-    """Times the objective assembly of one problem (other problems pass through, for one call more)."""
-    original = velocity_qp.objective
-    timed = stopwatch.wrap("objective", original)
-
-    def objective(p, mu):
-        return timed(p, mu) if p is problem else original(p, mu)
-
-    velocity_qp.objective = objective
-    try:
-        yield
-    finally:
-        velocity_qp.objective = original
-
-
 def instrument(controller: TaskController, stopwatch: Stopwatch) -> None:
     """Times the problem's evaluate (and the compiled function call in it), the backend's solve and the
     DAQP model's update and solve. Call it after a tick: the native function and the model exist then."""
@@ -213,12 +195,10 @@ def components(rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {
         "evaluate: compiled function call": rows["function_call"],
         "evaluate: state copy and call glue": rows["evaluate"] - rows["function_call"],
-        "objective assembly (H, g)": rows["objective"],
         "QP: daqp Model.update (new H and A)": rows["daqp_update"],
         "QP: daqp Model.solve": rows["daqp_solve"],
         "QP: backend glue (checks, conversions)": rows["qp_solve"] - rows["daqp_update"] - rows["daqp_solve"],
-        "rest of tick (groups, monitors, routing, result)": rows["tick"] - rows["evaluate"] - rows["objective"]
-        - rows["qp_solve"],
+        "rest of tick (groups, monitors, routing, result)": rows["tick"] - rows["evaluate"] - rows["qp_solve"],
         "robot integration (set_joint_positions)": rows["integration"],
     }
 
@@ -248,8 +228,7 @@ def breakdown(ticks: int = TICKS, block: int = BLOCK) -> dict:
         timed_ticks(c, WARMUP)
     instrument(controller, stopwatch)
     stopwatch.take()
-    with timed_objective(controller.problem(), stopwatch):
-        plain, rows = alternating(reference, controller, stopwatch, ticks, block)
+    plain, rows = alternating(reference, controller, stopwatch, ticks, block)
     if (rows["daqp_solve"] == 0).any():
         raise RuntimeError("the backend set DAQP up afresh during the breakdown: some ticks are not split")
     total = rows["tick"] + rows["integration"]

@@ -174,7 +174,8 @@ class TaskController:
         if problem is None:
             rows, monitors = self._active()
             columns = set(self.robot_names) | set(self.feature_names)
-            problem = compile_problem(self.ctx, self.layout, rows, monitors, list(self.ctx.outputs.values()), columns)
+            problem = compile_problem(self.ctx, self.layout, rows, monitors, list(self.ctx.outputs.values()), columns,
+                                      self.mu)
             self._routes[id(problem)] = self._velocity_routes(problem)
             self._problems[key] = problem
             self.compilations += 1
@@ -222,13 +223,13 @@ class TaskController:
         rows = [r for r in self._active()[0] if r.priority == 0]
         if not rows or not self.feature_names:
             return InitializationResult(0, True, 0.0)
-        problem = compile_problem(self.ctx, self.layout, rows, [], [], set(self.feature_names), all_soft=True)
+        problem = compile_problem(self.ctx, self.layout, rows, [], [], set(self.feature_names), self.mu, all_soft=True)
         self._freeze_initial_values()
         index = np.array([self.layout.index[c] for c in problem.columns], dtype=int)
         change, steps = math.inf, int(round(s.init_duration / s.init_sample_time))
         for iteration in range(1, steps + 1):
             problem.evaluate(self.z)
-            solution = solve_velocities(problem, self.backend, self.mu)
+            solution = solve_velocities(problem, self.backend)
             if not solution.result.ok:
                 raise ControllerError(f"feature initialization: the QP failed: {solution.result.message}")
             self.z[index] += solution.velocities * s.init_sample_time
@@ -267,7 +268,7 @@ class TaskController:
         self._copy_start_times()
         problem.evaluate(self.z)
         self._last_problem = problem
-        solution = solve_velocities(problem, self.backend, self.mu)
+        solution = solve_velocities(problem, self.backend)
         if not solution.result.ok:
             return self._fail(problem, solution)
         events = self._check_monitors(problem)

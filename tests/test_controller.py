@@ -701,3 +701,26 @@ def test_unknown_input_or_variable_is_refused():
         c.set_input("nosuch", 1.0)
     with pytest.raises(Exception, match="nosuch"):
         c.value_of("nosuch")
+
+
+def test_compiled_objective_matches_its_closed_form():
+    """H = mu W_var + J^T (W_eq + mu) J (slack block diag(w_ineq + mu)), g = -J^T (W_eq + mu) b."""
+    ctx = Context()
+    q = [ctx.variable(f"q{i}", vartype="robot", initial=0.1 * (i + 1), weight=w) for i, w in enumerate((1.0, 2.0, 0.5))]
+    ctx.constraint(name="e1", expr=2.0 * q[0] - q[1], target=1.0, weight=2.0, K=3.0)
+    ctx.constraint(name="e2", expr=q[1] + 3.0 * q[2], target=-1.0, weight=0.5, K=5.0)
+    ctx.constraint(name="limit", expr=q[0], target_upper=0.05, weight=7.0)
+    c = controller(ctx)
+    p = c.problem()
+    p.evaluate(c.z)
+    J = np.array([[2.0, -1.0, 0.0], [0.0, 1.0, 3.0]])
+    z = np.array([0.1, 0.2, 0.3])
+    b = np.array([3.0 * (1.0 - (2 * z[0] - z[1])), 5.0 * (-1.0 - (z[1] + 3 * z[2]))])
+    w = np.diag([2.0 + MU, 0.5 + MU])
+    H = np.zeros((4, 4))
+    H[:3, :3] = MU * np.diag([1.0, 2.0, 0.5]) + J.T @ w @ J
+    H[3, 3] = 7.0 + MU
+    g = np.concatenate([-J.T @ w @ b, [0.0]])
+    assert p.columns == ["q0", "q1", "q2"]
+    np.testing.assert_allclose(p.H, H, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(p.g, g, rtol=1e-12, atol=1e-12)

@@ -41,11 +41,12 @@ class RowBlock:
 class CompiledProblem:
     """QP data for one active set: call :meth:`evaluate` with z, then read the views.
 
-    The QP variables are x = (column velocities (n), soft-inequality slacks (mi)). Views (numpy
-    arrays sharing one output buffer, refreshed by each evaluate):
-    ``var_weight`` (n), ``A`` ((mh + mi) x (n + mi): hard rows, then soft inequality rows with their
-    slack columns), ``lower``/``upper`` (stacked simple bounds then row bounds, n + mi + mh + mi),
-    ``J_eq`` (me x n), ``b_eq``/``w_eq`` (me), ``w_ineq`` (mi), ``monitor_values``, ``output_values``.
+    The QP variables are x = (column velocities (n), soft-inequality slacks (mi)); the QP is
+    min 1/2 x^T H x + g^T x subject to ``lower <= (x; A x) <= upper``. Views (numpy arrays sharing
+    one output buffer, refreshed by each evaluate): ``H`` ((n + mi) x (n + mi)), ``g`` (n + mi),
+    ``A`` ((mh + mi) x (n + mi): hard rows, then soft inequality rows with their slack columns),
+    ``lower``/``upper`` (stacked simple bounds then row bounds, n + mi + mh + mi),
+    ``monitor_values``, ``output_values``.
     """
 
     def __init__(self, function: ca.Function, columns: list[str], blocks: dict[str, RowBlock],
@@ -76,15 +77,13 @@ class CompiledProblem:
         return len(self.columns) + self.ineq.size
 
     def _make_views(self, output_sizes: list[int]) -> None:
-        n, mh, me, mi = len(self.columns), self.hard.size, self.eq.size, self.ineq.size
-        nx, m = n + mi, mh + mi
-        shapes = [("var_weight", (n,)), ("A", (m, nx)), ("lower", (nx + m,)), ("upper", (nx + m,)),
-                  ("J_eq", (me, n)), ("b_eq", (me,)), ("w_eq", (me,)), ("w_ineq", (mi,)),
+        nx, m = self.n_variables, self.hard.size + self.ineq.size
+        shapes = [("H", (nx, nx)), ("g", (nx,)), ("A", (m, nx)), ("lower", (nx + m,)), ("upper", (nx + m,)),
                   ("monitor_values", (len(self.monitors),)), ("output_values", (sum(output_sizes),))]
         offset = 0
         for name, shape in shapes:
             size = math.prod(shape)
-            setattr(self, name, self.out[offset:offset + size].reshape(shape, order="F"))
+            setattr(self, name, self.out[offset:offset + size].reshape(shape))  # row-major: what DAQP takes
             offset += size
 
     def evaluate(self, z: np.ndarray) -> None:
@@ -105,8 +104,12 @@ def _decision_columns(rows: list[ScalarConstraint], layout: StateLayout, allowed
 
 
 def compile_problem(ctx: Context, layout: StateLayout, rows: list[ScalarConstraint], monitors: list[Monitor],
-                    outputs: list[Expr], columns_from: set[str], all_soft: bool = False) -> CompiledProblem:
+                    outputs: list[Expr], columns_from: set[str], regularization: float,
+                    all_soft: bool = False) -> CompiledProblem:
     """Builds the one CasADi function that gives all QP data, monitor values and outputs of a tick.
+
+    ``regularization`` is mu of the objective (see the module docstring): H and g are outputs of
+    the function, so numpy forms no matrix products in a tick.
 
     ``columns_from`` limits the decision variables (e.g. features only, for initialization);
     ``all_soft`` makes every row soft (initialization treats priority-0 rows as soft).
@@ -151,6 +154,7 @@ def compile_problem(ctx: Context, layout: StateLayout, rows: list[ScalarConstrai
     h_jac, h_low, h_high, _ = stacked("hard")
     e_jac, e_low, _, e_weight = stacked("eq")
     i_jac, i_low, i_high, i_weight = stacked("ineq")
+    hessian, gradient = _objective(var_weight, e_jac, e_low, e_weight, i_weight, regularization)
     mh, mi = len(blocks["hard"]), len(blocks["ineq"])
     a = ca.vertcat(ca.horzcat(h_jac, ca.SX(mh, mi)), ca.horzcat(i_jac, ca.SX.eye(mi)))
     box_lower, box_upper = _box_bounds(ctx, columns)
@@ -159,8 +163,7 @@ def compile_problem(ctx: Context, layout: StateLayout, rows: list[ScalarConstrai
     upper = ca.vertcat(ca.DM(box_upper), no_bound, h_high, i_high)
     monitor_values = ca.vertcat(*(m.expr.sx for m in monitors)) if monitors else ca.SX(0, 1)
     output_values = ca.vertcat(*(ca.vec(o.sx) for o in outputs)) if outputs else ca.SX(0, 1)
-    flat = ca.vertcat(var_weight, ca.vec(a), lower, upper, ca.vec(e_jac), e_low, e_weight, i_weight,
-                      monitor_values, output_values)
+    flat = ca.vertcat(ca.vec(hessian.T), gradient, ca.vec(a.T), lower, upper, monitor_values, output_values)
 
     constants = tuple(a for a in all_aux(rows, monitors, outputs) if a.kind == "constant")
     flat = expand_aux(ca.densify(flat), constants)
@@ -168,6 +171,19 @@ def compile_problem(ctx: Context, layout: StateLayout, rows: list[ScalarConstrai
     names = {k: RowBlock(tuple(r.full_name for r in blocks[k])) for k in blocks}
     sizes = [o.sx.numel() for o in outputs]
     return CompiledProblem(function, columns, names, monitors, sizes)
+
+
+def _objective(var_weight: ca.SX, e_jac: ca.SX, b_eq: ca.SX, w_eq: ca.SX, w_ineq: ca.SX,
+               mu: float) -> tuple[ca.SX, ca.SX]:
+    """(H, g) over x = (column velocities, soft inequality slacks):
+
+    H = mu W_var + J_eq^T (W_eq + mu) J_eq, and diag(W_ineq + mu) on the slacks;  g = -J_eq^T (W_eq + mu) b_eq.
+    """
+    weighted = ca.diag(w_eq + mu) @ e_jac
+    velocity_block = e_jac.T @ weighted + ca.diag(mu * var_weight)
+    hessian = ca.diagcat(velocity_block, ca.diag(w_ineq + mu))
+    gradient = ca.vertcat(-(weighted.T @ b_eq), ca.SX(w_ineq.numel(), 1))
+    return hessian, gradient
 
 
 def all_aux(rows, monitors, outputs) -> tuple[Aux, ...]:
