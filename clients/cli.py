@@ -22,7 +22,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
 
 def _settings(args: argparse.Namespace) -> dict[str, Any]:
     settings: dict[str, Any] = {}
-    for name in ("rate", "decimation", "robot", "fsm", "event_postfix", "backend", "regularization"):
+    for name in ("rate", "decimation", "robot", "fsm", "event_postfix", "backend", "regularization", "estimator"):
         value = getattr(args, name)
         if value is not None:
             settings[name] = value
@@ -99,6 +99,10 @@ def describe_status(name: str, s: dict[str, Any]) -> str:
     fsm = s.get("fsm") or {}
     if fsm.get("file"):
         lines.append(f"  statechart {fsm['file']}: {fsm.get('state')}")
+    estimates = s.get("estimates")
+    if estimates:
+        values = " ".join(f"{n}={v:.4g}±{estimates['std'][n]:.2g}" for n, v in estimates["values"].items())
+        lines.append(f"  estimator {estimates['estimator']}: {values}; {estimates['updates']} update(s)")
     if s.get("error"):
         lines.append(f"  error: {s['error']}")
     return "\n".join(lines)
@@ -129,6 +133,7 @@ def add_client_commands(commands: argparse._SubParsersAction) -> None:
     up.add_argument("--decimation", type=int, help="a state sample every N ticks (default 10)")
     up.add_argument("--robot", help="the robot for dashboards: a robot name or an uploaded .urdf")
     up.add_argument("--fsm", help="the uploaded statechart file to attach")
+    up.add_argument("--estimator", help="an Estimator{} of the spec to run online (samples on measure/<name>)")
     up.add_argument("--event-postfix", help="events are sent as name@POSTFIX")
     up.add_argument("--backend", choices=("daqp", "piqp"), help="QP backend")
     up.add_argument("--regularization", type=float, help="the regularization mu")

@@ -142,6 +142,10 @@ class EtaslClient:
         data = _plain(value) if derivative is None else {"value": _plain(value), "derivative": _plain(derivative)}
         self.session.put(self.keys.input(context, name), json.dumps(data).encode())
 
+    def measure(self, context: str, name: str, value: Any) -> None:
+        """A sample of a measurement of the context's online estimator: a number or a flat array."""
+        self.session.put(self.keys.measurement(context, name), json.dumps(_plain(value)).encode())
+
     def status(self, context: str) -> dict[str, Any]:
         return json.loads(self._get_one(self.keys.status(context)))
 

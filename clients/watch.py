@@ -26,7 +26,8 @@ def find_value(state: dict[str, Any], name: str) -> Any:
         values = state.get(group) or {}
         if name in values:
             return values[name]
-    return None
+    estimates = (state.get("estimates") or {}).get("values") or {}
+    return estimates.get(name)
 
 
 def format_value(value: Any) -> str:

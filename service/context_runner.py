@@ -24,7 +24,7 @@ from typing import Any, Callable
 import numpy as np
 
 from etasl.controller import ERROR_EVENT, ControllerSettings, TaskController
-from etasl.errors import SpecError
+from etasl.errors import EtaslError, SpecError
 from etasl.groups import ROOT
 
 from .diagnostics import Diagnostics
@@ -80,6 +80,9 @@ class ContextRuntime:
         self.coordinator = None
         if request.settings.fsm:
             self._attach(request.settings.fsm, resume)
+        self.estimation = _online_estimation(self.controller, request.settings.estimator)
+        self._measured: dict[str, tuple[float, ...]] = {}  # samples for the next tick's estimator update
+        self.estimation_error = ""
         self.controller.initialize()
         self.diagnostics = Diagnostics(self.controller)
         self.precompiled = self._precompile(PRECOMPILE_SECONDS)
@@ -179,6 +182,8 @@ class ContextRuntime:
             self._driver_lost = False
             self.status = "running"
         self.controller.set_joint_positions(q)
+        if self.estimation is not None:
+            self._estimate()
         result = (self.coordinator or self.controller).tick(dt)
         self.tick_count += 1
         self._last_velocities = result.joint_velocities
@@ -191,6 +196,15 @@ class ContextRuntime:
             self.running, self.status = False, "finished"
             self.driver.halt()
         return events
+
+    def _estimate(self) -> None:
+        """Predicts the estimator to the controller's time, updates it with the samples that arrived
+        since the last tick and publishes the estimates into the task (before the tick uses them)."""
+        measured, self._measured = self._measured, {}
+        try:
+            self.estimation.step(measured)
+        except (EtaslError, np.linalg.LinAlgError, ValueError) as error:  # a bad sample costs its update only
+            self.estimation_error = f"estimator update at t = {self.controller.time:.4f} s failed: {error}"
 
     def _no_robot(self) -> list[PublishedEvent]:
         if self._driver_lost:
@@ -217,6 +231,17 @@ class ContextRuntime:
 
     def set_input(self, name: str, value: InputValue) -> None:
         self.controller.set_input(name, value.value, value.derivative)
+
+    def measure(self, name: str, values: tuple[float, ...]) -> None:
+        """Keeps a measurement sample for the next tick's estimator update (the newest one of each name)."""
+        if self.estimation is None:
+            raise SpecError(f"context {self.name} runs no estimator (settings.estimator)")
+        declared = self.estimation.spec.measurement(name)  # names the known measurements if unknown
+        if declared.is_constraint:
+            raise SpecError("a measurement constraint (typeName constraint) takes no samples")
+        if len(values) != declared.size:
+            raise SpecError(f"{len(values)} value(s), its model has {declared.size}")
+        self._measured[name] = values
 
     def control(self, command: ControlCommand) -> str:
         """start, stop, fsm <file>|none, rate <hz>, decimation <n> (reset and delete are the service's)."""
@@ -265,7 +290,19 @@ class ContextRuntime:
         }
         if self.settings.diagnostics:
             message["constraints"], message["monitors"] = self.diagnostics.values()
+        if self.estimation is not None:
+            message["estimates"] = self._estimates()
         return message
+
+    def _estimates(self) -> dict[str, Any]:
+        e = self.estimation.estimator
+        names = self.estimation.spec.uncertainty
+        last = self.estimation.updates[-1] if self.estimation.updates else None
+        return {"estimator": self.estimation.spec.name, "values": dict(zip(names, e.mean.tolist())),
+                "std": dict(zip(names, e.std.tolist())), "updates": len(self.estimation.updates),
+                "last_update": None if last is None else {"time": last.time, "measured": list(last.measured),
+                                                          "nis": last.nis, "dof": last.dof},
+                "error": self.estimation_error}
 
     def status_message(self) -> dict[str, Any]:
         return {"status": self.status, "error": self.error, "running": self.running, "tick": self.tick_count,
@@ -273,7 +310,18 @@ class ContextRuntime:
                 "groups": list(self.ctx.groups.known), "fsm": {"file": self.settings.fsm, "state": self.fsm_state},
                 "driver": self.driver.status() if self.driver else None, "settings": self.settings.to_json(),
                 "robot_joints": self.controller.robot_names, "features": self.controller.feature_names,
-                "inputs": list(self.ctx.inputs), "outputs": list(self.ctx.outputs), "warnings": self.warnings}
+                "inputs": list(self.ctx.inputs), "outputs": list(self.ctx.outputs), "warnings": self.warnings,
+                "estimates": self._estimates() if self.estimation is not None else None}
+
+
+def _online_estimation(controller: TaskController, name: str | None):
+    """The online estimator of ``settings.estimator`` (a name the spec declares), or None."""
+    if name is None:
+        return None
+    from etasl.estimators.online import OnlineEstimation
+    from etasl.estimators.spec import get_estimator
+
+    return OnlineEstimation(controller, get_estimator(controller.ctx, name))
 
 
 def _plain(value: Any) -> Any:
@@ -303,7 +351,8 @@ class RateLoop:
 
     ``commands`` is a deque of callables (``runtime -> None``) appended by other threads (Zenoh
     callbacks, the pipe to the service) through :meth:`submit`; the loop runs them between ticks, in
-    order. Input values go to ``inputs`` (channel -> newest value): a signal's newest sample is all a
+    order. Input values and measurement samples go to ``inputs``
+    (``input/<channel>`` or ``measure/<name>`` -> the newest value): a signal's newest sample is all a
     tick needs, so a flood of inputs costs one assignment each, not a queue that grows.
     ``publish(events, runtime, start)`` is called after each tick that produced events (``start``: the
     tick's start on the monotonic clock); ``sample(runtime)`` every ``decimation`` ticks.

@@ -4,6 +4,7 @@
     <prefix>/<ctx>/activate        subscriber (and queryable): an activate_cmd string
     <prefix>/<ctx>/control         subscriber (and queryable): start, stop, reset, fsm <file>, rate <hz>, ...
     <prefix>/<ctx>/input/<name>    subscriber: a value for an input channel (JSON)
+    <prefix>/<ctx>/measure/<name>  subscriber: a sample of a measurement of the context's online estimator
     <prefix>/<ctx>/events          publisher: one event per sample, as text
     <prefix>/<ctx>/state           publisher: JSON state, every ``decimation`` ticks
     <prefix>/<ctx>/log             publisher: what went wrong with a put (there is no reply to a put)
@@ -73,12 +74,21 @@ class KeySpace:
         return self.key(context, "status")
 
     def input(self, context: str, name: str) -> str:
-        if not INPUT_NAME.fullmatch(name or ""):
-            raise ProtocolError(f"input channel name {name!r}: 1-128 letters, digits, '_', '.', ':', '-'")
-        return f"{self.prefix}/{check_context_name(context)}/input/{name}"
+        return self._named(context, "input", name, "input channel")
 
     def inputs(self, context: str) -> str:
         return f"{self.prefix}/{check_context_name(context)}/input/*"
+
+    def measurement(self, context: str, name: str) -> str:
+        return self._named(context, "measure", name, "measurement")
+
+    def measurements(self, context: str) -> str:
+        return f"{self.prefix}/{check_context_name(context)}/measure/*"
+
+    def _named(self, context: str, kind: str, name: str, what: str) -> str:
+        if not INPUT_NAME.fullmatch(name or ""):
+            raise ProtocolError(f"{what} name {name!r}: 1-128 letters, digits, '_', '.', ':', '-'")
+        return f"{self.prefix}/{check_context_name(context)}/{kind}/{name}"
 
     def contexts(self) -> str:
         return f"{self.prefix}/contexts"
@@ -97,10 +107,10 @@ class KeySpace:
             raise ProtocolError(f"key {key!r}: name one context, not a wild card")
         return check_context_name(name)
 
-    def parse_input(self, key: str) -> tuple[str, str]:
-        """(context, channel) of ``<prefix>/<ctx>/input/<name>``."""
+    def parse_named(self, key: str, kind: str) -> tuple[str, str]:
+        """(context, name) of ``<prefix>/<ctx>/<kind>/<name>`` (kind ``input`` or ``measure``)."""
         head = f"{self.prefix}/"
         parts = key[len(head):].split("/") if key.startswith(head) else []
-        if len(parts) != 3 or parts[1] != "input":
-            raise ProtocolError(f"key {key!r} is not of the form {head}<context>/input/<name>")
+        if len(parts) != 3 or parts[1] != kind:
+            raise ProtocolError(f"key {key!r} is not of the form {head}<context>/{kind}/<name>")
         return check_context_name(parts[0]), parts[2]

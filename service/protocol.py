@@ -191,6 +191,17 @@ def parse_input(payload: bytes | None, limits: Limits, name: str) -> InputValue:
     return InputValue(_finite_tree(data, where))
 
 
+def parse_measurement(payload: bytes | None, limits: Limits, name: str) -> tuple[float, ...]:
+    """A JSON number or a flat array of numbers: one sample of a measurement (its model's rows)."""
+    where = f"measurement {name!r}"
+    data = _json(text_of(payload, where, limits.message_bytes), where)
+    values = data if isinstance(data, list) else [data]
+    if not values or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                             for v in values):
+        raise ProtocolError(f"{where}: expected a number or a flat array of numbers, got {json.dumps(data)[:60]}")
+    return tuple(float(v) for v in values)
+
+
 def encode(data: Any) -> bytes:
     """Compact JSON bytes (NaN and infinities become null)."""
     try:

@@ -96,7 +96,8 @@ class ContextSettings:
     (a robot name of example-robot-data or an uploaded ``.urdf`` file, for dashboards), fsm (an
     uploaded statechart file), event_postfix (events are sent as ``name@postfix``), backend,
     regularization, native (generated C code for the QP data, built in the background; default on),
-    diagnostics (constraint errors and monitor values in the state), params (for Lua)."""
+    diagnostics (constraint errors and monitor values in the state), estimator (an estimator the spec
+    declares, run online beside the task), params (for Lua)."""
 
     rate: float = 100.0
     decimation: int = 10
@@ -109,6 +110,7 @@ class ContextSettings:
     regularization: float | None = None
     native: bool = True
     diagnostics: bool = True
+    estimator: str | None = None
     params: dict[str, float | str] = field(default_factory=dict)
 
     @property
@@ -132,7 +134,7 @@ class ContextSettings:
                 changes[name] = d[name]
         if "driver" in d:
             changes["driver"] = DriverSettings.from_json(d["driver"], f"{where}.driver")
-        for name in ("robot", "fsm", "event_postfix"):
+        for name in ("robot", "fsm", "event_postfix", "estimator"):
             if name in d:
                 changes[name] = _text(d[name], f"{where}.{name}")
         if "backend" in d:

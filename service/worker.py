@@ -6,7 +6,7 @@ spins) takes no other context with it, and a build can be killed when it takes t
 
 A worker opens a Zenoh client session to the service's internal endpoint and declares the keys
 that need low latency itself: the ``activate`` subscriber and queryable, the ``input/*``
-subscriber, the ``events``, ``state`` and ``log`` publishers, and the robot driver's keys. The
+and ``measure/*`` subscribers, the ``events``, ``state`` and ``log`` publishers, and the robot driver's keys. The
 service talks to it over a pipe: build, start, control, handover, shutdown; it reports back
 status (twice a second), state to persist (when the active groups, the statechart state or the
 running state change), replies, and its last joint positions when it hands over or shuts down.
@@ -34,7 +34,7 @@ from .context_runner import BuildRequest, ContextRuntime, PublishedEvent, RateLo
 from .drivers import make_driver
 from .errors import ProtocolError
 from .keys import KeySpace
-from .protocol import ControlCommand, encode, parse_activate, parse_input
+from .protocol import ControlCommand, encode, parse_activate, parse_input, parse_measurement
 
 STATUS_INTERVAL = 0.5
 
@@ -183,6 +183,7 @@ class Worker:
         self._declare(self.session.declare_subscriber(k.activate(name), self._on_activate_put))
         self._declare(self.session.declare_queryable(k.activate(name), self._on_activate_get))
         self._declare(self.session.declare_subscriber(k.inputs(name), self._on_input))
+        self._declare(self.session.declare_subscriber(k.measurements(name), self._on_measurement))
 
     def _on_activate_put(self, sample: Any) -> None:
         self._enqueue_activate(sample.payload.to_bytes(), None)
@@ -218,20 +219,28 @@ class Worker:
                                        "this one is refused")
 
     def _on_input(self, sample: Any) -> None:
+        self._newest_value(sample, "input", "input", parse_input, ContextRuntime.set_input)
+
+    def _on_measurement(self, sample: Any) -> None:
+        self._newest_value(sample, "measure", "measurement", parse_measurement, ContextRuntime.measure)
+
+    def _newest_value(self, sample: Any, kind: str, what: str, parse: Callable, use: Callable) -> None:
+        """A value put on ``<ctx>/<kind>/<name>``, for the next tick. Only the newest value of a name is
+        kept until then: a signal's newest sample is all a tick needs."""
         try:
-            _, channel = self.keys.parse_input(str(sample.key_expr))
-            value = parse_input(sample.payload.to_bytes(), self.params.limits, channel)
+            _, name = self.keys.parse_named(str(sample.key_expr), kind)
+            value = parse(sample.payload.to_bytes(), self.params.limits, name)
         except ProtocolError as error:
             self._log(str(error))
             return
 
         def apply(runtime: ContextRuntime) -> None:
             try:
-                runtime.set_input(channel, value)
+                use(runtime, name, value)
             except EtaslError as error:
-                self._log(f"input {channel!r}: {error}")
+                self._log(f"{what} {name!r}: {error}")
 
-        self.loop.inputs[channel] = apply  # the newest value of a channel replaces an unapplied one
+        self.loop.inputs[f"{kind}/{name}"] = apply
 
     def _answer(self, query: Any, ok: bool, text: str) -> None:
         """Replies to a query, or (for a put, which has no reply) logs an error."""

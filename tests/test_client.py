@@ -4,6 +4,7 @@ import json
 import textwrap
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -107,3 +108,19 @@ def test_the_client_api_subscribes_and_lists(served):
         assert events[0].context == "b" and events[0].name == "going_to_pos2.e_arrived"
         with pytest.raises(ClientError, match="no reply from etasl/x/spec|no context"):
             client.spec("x")
+
+
+def test_upload_with_an_online_estimator_and_its_status_line(served, capsys):
+    conveyor = Path(__file__).resolve().parent.parent / "examples" / "estimators" / "conveyor.lua"
+    assert main(["upload", "belt", str(conveyor), "--estimator", "conveyor", *connection(served)]) == 0
+    with EtaslClient(served.network) as client:
+        for _ in range(20):
+            client.measure("belt", "camera", 0.25)
+            time.sleep(0.02)
+        wait_for(lambda: client.status("belt")["estimates"]["updates"] >= 5)
+        status = client.status("belt")
+    assert status["settings"]["estimator"] == "conveyor"
+    capsys.readouterr()
+    assert main(["status", "belt", *connection(served)]) == 0
+    line = next(s for s in capsys.readouterr().out.splitlines() if "estimator conveyor:" in s)
+    assert "object_pos=" in line and "belt_speed=" in line and "update(s)" in line

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from etasl.clients.client import ClientError, EtaslClient
+from etasl.clients.watch import find_value
 from etasl.errors import EtaslError
 from etasl.service.config import NetworkConfig, open_session
 from etasl.service.errors import ServiceError
@@ -416,7 +417,7 @@ def test_a_flood_of_commands_is_bounded_and_inputs_keep_only_their_newest_value(
     accepted = sum(loop.submit(lambda r, k=k: r.applied.append(k)) for k in range(MAX_PENDING + 10))
     assert accepted == MAX_PENDING
     for value in range(1000):
-        loop.inputs["offset"] = lambda r, v=value: r.applied.append(("offset", v))
+        loop.inputs["input/offset"] = lambda r, v=value: r.applied.append(("offset", v))
     loop._apply_commands()
     assert runtime.applied[0] == ("offset", 999) and len(runtime.applied) == MAX_PENDING + 1
     assert not loop.commands and not loop.inputs
@@ -428,3 +429,43 @@ def test_a_worker_cannot_grow_beyond_its_memory_limit():
             "try:\n    np.ones(2 * 2**30 // 8)\nexcept MemoryError:\n    print('refused')\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.stdout.strip() == "refused", done.stderr
+
+
+def test_an_online_estimator_runs_beside_the_task_and_bad_samples_are_logged(client):
+    """The conveyor of examples/estimators, object held at 0.3 m: camera samples on measure/camera
+    (object_pos - x) move the estimate there, and the task takes the robot along."""
+    conveyor = EXAMPLES / "estimators" / "conveyor.lua"
+    states, logs = [], []
+    client.subscribe_state("belt", states.append)
+    client.subscribe_log("belt", logs.append)
+    with pytest.raises(ClientError, match="no estimator 'nope'; declared: conveyor"):
+        client.upload("belt", [conveyor], settings={"estimator": "nope"})
+    client.upload("belt", [conveyor], settings={"estimator": "conveyor", "decimation": 2})
+    wait_for(lambda: states)
+    assert states[-1]["estimates"]["values"] == {"object_pos": 0.0, "belt_speed": 0.0}
+    end = time.monotonic() + 20.0
+    while time.monotonic() < end and abs(states[-1]["positions"]["x"] - 0.3) > 0.005:
+        client.measure("belt", "camera", 0.3 - states[-1]["positions"]["x"])
+        time.sleep(0.02)
+    estimates = states[-1]["estimates"]
+    assert abs(estimates["values"]["object_pos"] - 0.3) < 0.005 and estimates["std"]["object_pos"] < 0.005
+    assert abs(states[-1]["positions"]["x"] - 0.3) <= 0.005
+    assert estimates["updates"] >= 10 and estimates["last_update"]["measured"] == ["camera"]
+    assert find_value(states[-1], "object_pos") == estimates["values"]["object_pos"]  # etasl watch --values
+    client.measure("belt", "camera", [1.0, 2.0])
+    client.measure("belt", "nope", 1.0)
+    client.measure("belt", "camera", "far")
+    wait_for(lambda: len(logs) >= 3)
+    logged = "\n".join(logs)  # a malformed payload is logged on arrival, the others at the next tick
+    assert "2 value(s), its model has 1" in logged and "no measurement 'nope'; known: camera" in logged
+    assert "expected a number or a flat array of numbers" in logged
+    assert client.status("belt")["status"] == "running"
+
+
+def test_a_measurement_for_a_context_without_an_estimator_is_logged(client):
+    logs = []
+    client.subscribe_log("demo", logs.append)
+    client.upload_document("demo", positioning_context())
+    client.measure("demo", "camera", 1.0)
+    wait_for(lambda: logs)
+    assert "runs no estimator (settings.estimator)" in logs[0]

@@ -23,7 +23,11 @@ def test_the_key_space_is_built_from_one_prefix():
     assert keys.input("demo", "target") == "lab/etasl/demo/input/target"
     assert keys.every("status") == "lab/etasl/*/status"
     assert keys.parse("lab/etasl/demo/activate", "activate") == "demo"
-    assert keys.parse_input("lab/etasl/demo/input/target") == ("demo", "target")
+    assert keys.parse_named("lab/etasl/demo/input/target", "input") == ("demo", "target")
+    assert keys.measurement("demo", "camera") == "lab/etasl/demo/measure/camera"
+    assert keys.parse_named("lab/etasl/demo/measure/camera", "measure") == ("demo", "camera")
+    with pytest.raises(ProtocolError, match="not of the form"):
+        keys.parse_named("lab/etasl/demo/input/camera", "measure")
     with pytest.raises(ProtocolError, match="not a wild card"):
         keys.parse("lab/etasl/*/spec", "spec")
 
