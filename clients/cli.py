@@ -164,7 +164,7 @@ def add_client_commands(commands: argparse._SubParsersAction) -> None:
                    help="joints, features, outputs, constraint rows or monitors to print")
     w.add_argument("--interval", type=float, default=0.1, help="seconds between value lines (default 0.1)")
     w.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
-    w.add_argument("--rerun", nargs="*", metavar="TARGET", help="also stream to Rerun: spawn, web, grpc [URL], FILE.rrd")
+    w.add_argument("--rerun", nargs="*", metavar="TARGET", help="also stream to Rerun: spawn, web [PORT [GRPC_PORT]], grpc [URL], FILE.rrd")
     _common(w)
     w.set_defaults(run=run_watch)
 

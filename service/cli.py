@@ -9,6 +9,8 @@ import signal
 from pathlib import Path
 
 from .config import DEFAULT_ENDPOINT, Limits, NetworkConfig, ServiceConfig, default_store
+from .dashboard import TARGETS, web_ports  # rerun itself is imported only when a Dashboard is made
+from .errors import ServiceError
 from .keys import DEFAULT_PREFIX
 
 PASSWORD_VARIABLE = "ETASL_ZENOH_PASSWORD"
@@ -51,14 +53,18 @@ def network_from_args(args: argparse.Namespace, serving: bool) -> NetworkConfig:
 
 
 def rerun_target(values: list[str] | None) -> str | None:
-    """``--rerun`` alone: spawn a viewer; ``--rerun web``; ``--rerun grpc [URL]``; ``--rerun FILE.rrd``."""
+    """``--rerun`` alone: spawn a viewer; ``--rerun web [PORT [GRPC_PORT]]``; ``--rerun grpc [URL]``;
+    ``--rerun FILE.rrd``."""
     if values is None:
         return None
     if not values:
         return "spawn"
-    if len(values) > 2 or (len(values) == 2 and values[0] != "grpc"):
-        raise argparse.ArgumentTypeError(f"--rerun {' '.join(values)}: use spawn, web, grpc [URL] or FILE.rrd")
-    return " ".join(values)
+    target = " ".join(values)
+    if values[0] == "web":
+        web_ports(target, name=f"--rerun {target}")
+    elif len(values) > 2 or (len(values) == 2 and values[0] != "grpc"):
+        raise ServiceError(f"--rerun {target}: use {TARGETS}")
+    return target
 
 
 def add_serve_command(commands: argparse._SubParsersAction) -> None:
@@ -69,7 +75,8 @@ def add_serve_command(commands: argparse._SubParsersAction) -> None:
     serve.add_argument("--store", metavar="DIR", help=f"where uploaded specs and settings are kept (default {default_store()})")
     serve.add_argument("--no-store", action="store_true", help="keep nothing on disk")
     serve.add_argument("--rerun", nargs="*", metavar="TARGET",
-                       help="stream every context to Rerun: spawn (default), web, grpc [URL], or FILE.rrd")
+                       help="stream every context to Rerun: spawn (default), web [PORT [GRPC_PORT]] "
+                            "(defaults 9090, 9876; listens on all interfaces), grpc [URL], or FILE.rrd")
     serve.add_argument("--spin-us", type=float, default=0.0,
                        help="busy-wait the last microseconds of each period (lower jitter, more CPU; default 0)")
     serve.add_argument("--realtime", action="store_true", help="run context loops with SCHED_FIFO where allowed")

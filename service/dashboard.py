@@ -1,8 +1,12 @@
 """A Rerun live dashboard of contexts, fed with their state samples and events.
 
 Targets: ``spawn`` (a local viewer), ``grpc [URL]`` (a running viewer; default
-``rerun+http://127.0.0.1:9876/proxy``), ``web`` (a gRPC server plus the web viewer served from the
-installed rerun-sdk wheel, no internet needed) or a file ``NAME.rrd``.
+``rerun+http://127.0.0.1:9876/proxy``), ``web [PORT [GRPC_PORT]]`` (a gRPC server, port ``GRPC_PORT``
+(default 9876), plus the web viewer served from the installed rerun-sdk wheel on port ``PORT``
+(default 9090), no internet needed) or a file ``NAME.rrd``. Rerun's servers listen on all interfaces
+(0.0.0.0; rerun-sdk has no bind address option): serve ``web`` only behind a firewall (or reach it
+through an SSH tunnel). The address of a ``web`` target is the viewer's URL with ``?url=`` naming the
+gRPC server, so that a browser opening it shows the live data.
 
 Per context ``<ctx>``:
 
@@ -12,6 +16,8 @@ Per context ``<ctx>``:
   name, logged from each sample;
 * ``<ctx>/joints``, ``<ctx>/velocities``, ``<ctx>/features``: time series, one line per variable;
 * ``<ctx>/constraints``: each active constraint row's error; ``<ctx>/monitors``: monitor values;
+* ``<ctx>/estimates`` and ``<ctx>/estimates_std``: an online estimator's estimates and their standard
+  deviations;
 * ``<ctx>/outputs/<name>``: a scalar output as a time series, a Vector or Frame output as a point
   with the path it traced;
 * ``<ctx>/events``: text log entries; ``<ctx>/statechart`` and ``<ctx>/groups``: text log entries
@@ -29,12 +35,15 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
+from urllib.parse import quote
 
 import numpy as np
 
 from .errors import ServiceError
 
 DEFAULT_GRPC = "rerun+http://127.0.0.1:9876/proxy"
+DEFAULT_WEB_PORT, DEFAULT_GRPC_PORT = 9090, 9876
+TARGETS = "spawn, web [PORT [GRPC_PORT]], grpc [URL] or FILE.rrd"  # the target forms, for error messages
 TRAIL = 2000  # points kept of an output's path
 
 
@@ -74,14 +83,15 @@ class Dashboard:
             self.rec.connect_grpc(url)
             return url
         if kind == "web":
-            uri = self.rec.serve_grpc()
-            self.rr.serve_web_viewer(open_browser=False, connect_to=uri)
-            return f"the web viewer at http://localhost:9090 (data {uri})"
+            web_port, grpc_port = web_ports(target)
+            uri = self.rec.serve_grpc(grpc_port=grpc_port)
+            self.rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=uri)
+            return f"the web viewer at http://localhost:{web_port}/?url={quote(uri, safe='')} (data {uri})"
         if target.endswith(".rrd"):
             Path(target).parent.mkdir(parents=True, exist_ok=True)
             self.rec.save(target)
             return target
-        raise ServiceError(f"rerun target {target!r}: use spawn, web, grpc [URL] or FILE.rrd")
+        raise ServiceError(f"rerun target {target!r}: use {TARGETS}")
 
     def close(self) -> None:
         with self._lock:
@@ -114,6 +124,10 @@ class Dashboard:
                 if values:
                     self._series(context, view, entity, values)
             self._log_outputs(context, view, state.get("outputs") or {})
+            estimates = state.get("estimates") or {}
+            if estimates.get("values"):
+                self._series(context, view, "estimates", estimates["values"])
+                self._series(context, view, "estimates_std", estimates["std"])
 
     # --- pieces --------------------------------------------------------------------------------
     def _view(self, context: str) -> _ContextView:
@@ -180,6 +194,24 @@ class Dashboard:
         tree.log_urdf_to_recording(self.rec)
         view.robot = tree
         view.joints = {j.name: j for j in tree.joints() if j.joint_type in ("revolute", "continuous", "prismatic")}
+
+
+def web_ports(target: str, name: str | None = None) -> tuple[int, int]:
+    """The web viewer and gRPC ports of a ``web [PORT [GRPC_PORT]]`` target; a ServiceError naming the target
+    (as ``name``, default ``rerun target 'web …'``) and the bad field otherwise. Starts nothing."""
+    name = name or f"rerun target {target!r}"
+    kind, *words = target.split() or [""]
+    if kind != "web" or len(words) > 2:
+        raise ServiceError(f"{name}: use {TARGETS}")
+    ports = [DEFAULT_WEB_PORT, DEFAULT_GRPC_PORT]
+    for i, (field_name, word) in enumerate(zip(("web viewer port (PORT)", "gRPC port (GRPC_PORT)"), words)):
+        port = int(word) if word.isascii() and word.isdigit() else 0
+        if not 1 <= port <= 65535:
+            raise ServiceError(f"{name}: {field_name} {word!r} is not an integer 1..65535")
+        ports[i] = port
+    if ports[0] == ports[1]:
+        raise ServiceError(f"{name}: web viewer port (PORT) and gRPC port (GRPC_PORT) are both {ports[0]}")
+    return ports[0], ports[1]
 
 
 def _find_meshes_of_example_robot_data() -> None:

@@ -107,6 +107,7 @@ class Service:
 
             self.dashboard = Dashboard(self.config.rerun, robot_of=self._robot_of)
             self._declare_dashboard()
+            self.log(f"etasl service: Rerun dashboard to {self.dashboard.address}")
         public = [e for e in network.listen if not e.startswith("unixsock-stream/")] or list(network.connect)
         self.log(f"etasl service: {'listening on' if network.mode != 'client' else 'connected to'} "
                  f"{', '.join(public) or 'no endpoint'}, key prefix "

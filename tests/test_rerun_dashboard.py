@@ -1,15 +1,23 @@
 """The Rerun live dashboard: `etasl serve --rerun FILE.rrd` and `etasl watch --rerun FILE.rrd` write a
-recording that is read back here (rerun.chunk.RrdReader)."""
+recording that is read back here (rerun.chunk.RrdReader); the `web` target is served inside a network
+namespace of its own (`unshare -n`), where Rerun's servers on 0.0.0.0 are reachable on loopback only."""
 
 import json
+import shutil
+import subprocess
+import sys
 import threading
 import time
 
+import pytest
 import rerun
 
 from etasl.cli import main
 from etasl.clients.client import EtaslClient
 from etasl.document import dumps
+from etasl.service.cli import rerun_target
+from etasl.service.dashboard import Dashboard, web_ports
+from etasl.service.errors import ServiceError
 from etasl.service.testing import endpoint, positioning_context, running_service, wait_for
 
 ARM_URDF = """<?xml version="1.0"?>
@@ -79,3 +87,90 @@ def test_watch_streams_a_context_to_an_rrd_file(tmp_path):
     paths, texts, _ = read_recording(recording)
     assert {"/demo/joints", "/demo/robot/joints/q1", "/demo/events"} <= paths
     assert "going_to_pos2.e_arrived" in texts
+
+
+# Run in a fresh network namespace: its only interface is loopback, so the servers Rerun binds to 0.0.0.0
+# are reachable at 127.0.0.1 only, and nothing else is contacted.
+WEB_SCRIPT = """
+import json, re, socket, urllib.request
+from etasl.service.dashboard import Dashboard
+
+dashboard = Dashboard("web 19090 19876")
+dashboard.on_state("demo", {"context": "demo", "tick": 1, "time": 0.01, "status": "running",
+                            "positions": {"q1": 0.1, "q2": 0.2}, "velocities": {"q1": 1.0, "q2": 0.5},
+                            "features": {}, "outputs": {"tip": [1.0, 0.5, 0.0]}, "active": ["global"], "fsm": None})
+dashboard.on_event("demo", "going_to_pos1.e_arrived")
+url = re.search(r"http://localhost:19090/\\S*", dashboard.address).group(0).replace("localhost", "127.0.0.1", 1)
+with urllib.request.urlopen(url, timeout=10) as response:
+    status, page = response.status, response.read().decode()
+with urllib.request.urlopen("http://127.0.0.1:19090/re_viewer_bg.wasm", timeout=10) as response:
+    wasm = response.read(4).hex()
+with socket.create_connection(("127.0.0.1", 19876), timeout=10):
+    grpc_accepts = True
+dashboard.close()
+print(json.dumps({"address": dashboard.address, "status": status, "page": page, "wasm": wasm,
+                  "grpc_accepts": grpc_accepts}))
+"""
+
+
+def test_the_web_target_serves_the_viewer_and_grpc_on_the_ports_given(tmp_path):
+    unshare, ip = shutil.which("unshare"), shutil.which("ip") or "/usr/sbin/ip"
+    if unshare is None or subprocess.run([unshare, "-n", "true"], capture_output=True).returncode != 0:
+        pytest.skip("unshare -n is not permitted here (needs root or CAP_SYS_ADMIN): the web target's servers "
+                    "listen on 0.0.0.0 and are only started inside a network namespace of their own")
+    command = f"{ip} link set lo up && exec \"$0\" -c \"$1\""
+    done = subprocess.run([unshare, "-n", "sh", "-c", command, sys.executable, WEB_SCRIPT], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert "http://localhost:19090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A19876%2Fproxy" in result["address"]
+    assert "(data rerun+http://127.0.0.1:19876/proxy)" in result["address"]
+    assert result["status"] == 200
+    assert "<title>Rerun Viewer</title>" in result["page"] and "Rerun SDK-bundled web viewer" in result["page"]
+    assert "re_viewer_bg.wasm" in result["page"] and result["wasm"] == "0061736d"  # the viewer's WebAssembly
+    assert result["grpc_accepts"]
+
+
+@pytest.mark.parametrize("target, message", [
+    ("web 0", "web viewer port (PORT) '0' is not an integer 1..65535"),
+    ("web 65536", "web viewer port (PORT) '65536' is not an integer 1..65535"),
+    ("web http", "web viewer port (PORT) 'http' is not an integer 1..65535"),
+    ("web 19090 -1", "gRPC port (GRPC_PORT) '-1' is not an integer 1..65535"),
+    ("web 19090 1.5", "gRPC port (GRPC_PORT) '1.5' is not an integer 1..65535"),
+    ("web 9876", "web viewer port (PORT) and gRPC port (GRPC_PORT) are both 9876"),
+    ("web 1 2 3", "use spawn, web [PORT [GRPC_PORT]], grpc [URL] or FILE.rrd"),
+])
+def test_bad_web_ports_are_refused_before_anything_is_served(target, message):
+    with pytest.raises(ServiceError) as error:
+        web_ports(target)
+    assert str(error.value) == f"rerun target {target!r}: {message}"
+    with pytest.raises(ServiceError) as error:
+        rerun_target(target.split())
+    assert str(error.value) == f"--rerun {target}: {message}"
+
+
+def test_the_web_target_takes_optional_ports():
+    assert web_ports("web") == (9090, 9876)
+    assert web_ports("web 19090") == (19090, 9876)
+    assert web_ports("web 19090 19876") == (19090, 19876)
+    assert rerun_target(["web", "19090", "19876"]) == "web 19090 19876"
+    assert rerun_target(["web", "19090"]) == "web 19090" and rerun_target(["web"]) == "web"
+    assert rerun_target([]) == "spawn" and rerun_target(["grpc", "rerun+http://127.0.0.1:9876/proxy"])
+    with pytest.raises(ServiceError, match="--rerun spawn x: use spawn, web"):
+        rerun_target(["spawn", "x"])
+
+
+def test_estimates_of_an_online_estimator_are_time_series(tmp_path):
+    recording = tmp_path / "estimates.rrd"
+    dashboard = Dashboard(str(recording), max_rate=0.0)
+    for k in range(3):
+        dashboard.on_state("belt", {"context": "belt", "time": 0.01 * k, "positions": {"x": 0.0},
+                                    "estimates": {"estimator": "conveyor", "values": {"object_pos": 0.1 * k},
+                                                  "std": {"object_pos": 0.1 / (k + 1)}, "updates": k}})
+    dashboard.close()
+    paths, _, chunks = read_recording(recording)
+    assert {"/belt/estimates", "/belt/estimates_std"} <= paths
+    scalars = [v for c in chunks if c.entity_path == "/belt/estimates"
+               for name in c.to_record_batch().schema.names if name == "Scalars:scalars"
+               for v in c.to_record_batch().column(name).to_pylist()]
+    assert [row[0] for row in scalars] == pytest.approx([0.0, 0.1, 0.2])
