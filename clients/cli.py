@@ -6,7 +6,8 @@ import argparse
 import json
 from typing import Any
 
-from etasl.service.cli import add_network_arguments, network_from_args, rerun_target
+from etasl.dashboard import rerun_target
+from etasl.network.arguments import add_network_arguments, network_from_args
 
 from .client import EtaslClient
 

@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
 
 from etasl.errors import EtaslError
-from etasl.service.config import DEFAULT_ENDPOINT, NetworkConfig, open_session
-from etasl.service.keys import DEFAULT_PREFIX, KeySpace
+from etasl.network.session import DEFAULT_ENDPOINT, NetworkConfig, open_session
+from etasl.network.keys import DEFAULT_PREFIX, KeySpace
 
 
 class ClientError(EtaslError, RuntimeError):

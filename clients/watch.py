@@ -92,7 +92,7 @@ def watch(client: EtaslClient, context: str, values: list[str], duration: float 
 
 def _dashboard(client: EtaslClient, context: str, target: str):
     """A Rerun dashboard fed by this client; the robot comes from the context's ``robot`` setting."""
-    from etasl.service.dashboard import Dashboard
+    from etasl.dashboard import Dashboard
 
     robots: dict[str, Any] = {}
 

@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+from importlib import metadata
 
 from .errors import EtaslError
+
+#: Packages outside the core add their subcommands through this entry-point group (pyproject.toml).
+COMMANDS_GROUP = "etasl.commands"
+COMMAND_ORDER = ("fsm", "serve", "clients", "estimators")  # the order of the help text
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -89,19 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--lua-max-instructions", type=int, default=None, metavar="N",
                      help="instruction cap of a Lua spec (default 50,000,000)")
     sim.set_defaults(run=_simulate)
-    from .fsm.commands import add_fsm_commands
-
-    add_fsm_commands(commands)
-    # --- the controller service and its clients: serve, upload, activate, control, watch, status, ls ---
-    from .clients.cli import add_client_commands
-    from .service.cli import add_serve_command
-
-    add_serve_command(commands)
-    add_client_commands(commands)
-    # --- the estimator commands: calibrate, simulate-measurements (etasl.estimators.commands) ---
-    from .estimators.commands import add_commands as add_estimator_commands
-
-    add_estimator_commands(commands)
+    order = {name: i for i, name in enumerate(COMMAND_ORDER)}
+    for entry in sorted(metadata.entry_points(group=COMMANDS_GROUP), key=lambda e: order.get(e.name, len(order))):
+        entry.load()(commands)
     return parser
 
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .config import Limits
-from .errors import ProtocolError
+from etasl.network.errors import ProtocolError
 from .settings import ContextSettings
 
 FILE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]{0,127}")

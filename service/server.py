@@ -25,10 +25,12 @@ from typing import Any, Callable
 
 from etasl.errors import EtaslError
 
-from .config import NetworkConfig, ServiceConfig, open_session
+from etasl.network.session import NetworkConfig, open_session
+
+from .config import ServiceConfig
 from .context_runner import BuildRequest
-from .errors import ProtocolError, ServiceError
-from .keys import KeySpace, check_context_name
+from etasl.network.errors import ProtocolError, ServiceError
+from etasl.network.keys import KeySpace, check_context_name
 from .protocol import ControlCommand, SpecFile, Upload, encode, parse_control, parse_upload
 from .settings import ContextSettings
 from .store import Store, StoredContext
@@ -103,7 +105,7 @@ class Service:
                                             self.config.spin_us, self.config.realtime), self.config.spare_workers)
         self._declare()
         if self.config.rerun:
-            from .dashboard import Dashboard
+            from etasl.dashboard import Dashboard
 
             self.dashboard = Dashboard(self.config.rerun, robot_of=self._robot_of)
             self._declare_dashboard()

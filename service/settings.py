@@ -11,7 +11,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from .errors import ProtocolError
+from etasl.network.errors import ProtocolError
 
 MAX_RATE = 1000.0
 DRIVER_KINDS = ("simulated", "zenoh")

@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import ServiceError
-from .keys import check_context_name
+from etasl.network.errors import ServiceError
+from etasl.network.keys import check_context_name
 from .protocol import SpecFile
 from .settings import ContextSettings
 

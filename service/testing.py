@@ -14,7 +14,9 @@ from etasl.context import Context
 from etasl.document import dumps
 from etasl.expr import constant, cos, sin
 
-from .config import NetworkConfig, ServiceConfig
+from etasl.network.session import NetworkConfig
+
+from .config import ServiceConfig
 from .server import Service
 
 

@@ -29,11 +29,13 @@ from typing import Any, Callable
 
 from etasl.errors import EtaslError
 
-from .config import Limits, NetworkConfig, open_session
+from etasl.network.session import NetworkConfig, open_session
+
+from .config import Limits
 from .context_runner import BuildRequest, ContextRuntime, PublishedEvent, RateLoop
 from .drivers import make_driver
-from .errors import ProtocolError
-from .keys import KeySpace
+from etasl.network.errors import ProtocolError
+from etasl.network.keys import KeySpace
 from .protocol import ControlCommand, encode, parse_activate, parse_input, parse_measurement
 
 STATUS_INTERVAL = 0.5

@@ -22,7 +22,7 @@ from typing import Any, Protocol
 from etasl.errors import SpecError
 
 from .context_runner import BuildRequest
-from .errors import ServiceError
+from etasl.network.errors import ServiceError
 from .worker import WorkerParams
 
 LIFE_CYCLE = ("built", "build_error", "started", "handover", "final")

@@ -15,9 +15,9 @@ import rerun
 from etasl.cli import main
 from etasl.clients.client import EtaslClient
 from etasl.document import dumps
-from etasl.service.cli import rerun_target
-from etasl.service.dashboard import Dashboard, web_ports
-from etasl.service.errors import ServiceError
+from etasl.dashboard import rerun_target
+from etasl.dashboard import Dashboard, web_ports
+from etasl.network.errors import ServiceError
 from etasl.service.testing import endpoint, positioning_context, running_service, wait_for
 
 ARM_URDF = """<?xml version="1.0"?>
@@ -93,7 +93,7 @@ def test_watch_streams_a_context_to_an_rrd_file(tmp_path):
 # are reachable at 127.0.0.1 only, and nothing else is contacted.
 WEB_SCRIPT = """
 import json, re, socket, urllib.request
-from etasl.service.dashboard import Dashboard
+from etasl.dashboard import Dashboard
 
 dashboard = Dashboard("web 19090 19876")
 dashboard.on_state("demo", {"context": "demo", "tick": 1, "time": 0.01, "status": "running",

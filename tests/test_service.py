@@ -15,8 +15,8 @@ import pytest
 from etasl.clients.client import ClientError, EtaslClient
 from etasl.clients.watch import find_value
 from etasl.errors import EtaslError
-from etasl.service.config import NetworkConfig, open_session
-from etasl.service.errors import ServiceError
+from etasl.network.session import NetworkConfig, open_session
+from etasl.network.errors import ServiceError
 from etasl.service.testing import (client_network, endpoint, free_port, positioning_context, running_service,
                                    timed_events_context, wait_for)
 

@@ -5,9 +5,10 @@ import os
 
 import pytest
 
-from etasl.service.config import Limits, NetworkConfig, zenoh_config
-from etasl.service.errors import ProtocolError, ServiceError
-from etasl.service.keys import KeySpace, check_context_name
+from etasl.network.session import NetworkConfig, zenoh_config
+from etasl.service.config import Limits
+from etasl.network.errors import ProtocolError, ServiceError
+from etasl.network.keys import KeySpace, check_context_name
 from etasl.service.protocol import parse_activate, parse_control, parse_input, parse_upload
 from etasl.service.settings import ContextSettings
 from etasl.service.specs import build_context

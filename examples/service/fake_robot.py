@@ -17,7 +17,7 @@ import threading
 import time
 from typing import Any
 
-from etasl.service.config import NetworkConfig, open_session
+from etasl.network.session import NetworkConfig, open_session
 
 
 class FakeRobot:

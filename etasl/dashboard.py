@@ -39,7 +39,7 @@ from urllib.parse import quote
 
 import numpy as np
 
-from .errors import ServiceError
+from .network.errors import ServiceError
 
 DEFAULT_GRPC = "rerun+http://127.0.0.1:9876/proxy"
 DEFAULT_WEB_PORT, DEFAULT_GRPC_PORT = 9090, 9876
@@ -238,3 +238,18 @@ def _position(value: Any) -> list[float] | None:
     if array.shape == (4, 4):
         return array[:3, 3].tolist()
     return None
+
+
+def rerun_target(values: list[str] | None) -> str | None:
+    """``--rerun`` alone: spawn a viewer; ``--rerun web [PORT [GRPC_PORT]]``; ``--rerun grpc [URL]``;
+    ``--rerun FILE.rrd``."""
+    if values is None:
+        return None
+    if not values:
+        return "spawn"
+    target = " ".join(values)
+    if values[0] == "web":
+        web_ports(target, name=f"--rerun {target}")
+    elif len(values) > 2 or (len(values) == 2 and values[0] != "grpc"):
+        raise ServiceError(f"--rerun {target}: use {TARGETS}")
+    return target
