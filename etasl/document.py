@@ -32,7 +32,10 @@ empty sections and the defaults are left out)::
 Sections: ``variables``, ``inputs`` (name, type, default values column-major), ``groups`` (known,
 active), ``start_times`` (groups whose start time is used), ``start_time_values``, ``auxiliaries``
 (kind "constant" or "initial", definition), ``constraints`` (scalar rows), ``constraint_names``,
-``boxes``, ``monitors``, ``outputs``, ``defaults``, ``counters``.
+``boxes``, ``monitors``, ``outputs``, ``defaults``, ``counters``, and (only when there is something
+in it) ``extensions``: sections that packages outside the core register (``DocumentSection``), such
+as ``estimators`` (the Estimator{} declarations). A document names a section; the code that reads it
+is the installed package's, never anything from the document.
 
 The document is canonical: it depends only on the context's content and declaration order, so the
 same spec written in Lua or in Python, or built twice in one process, gives the same text.
@@ -48,9 +51,11 @@ whose message names the place in the document.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
-from typing import Any, Iterator
+from importlib import metadata
+from typing import Any, Callable, Iterator
 
 import casadi as ca
 import numpy as np
@@ -91,6 +96,34 @@ AUX_KINDS = ("constant", "initial")
 _TOP_LEVEL = ("format", "version", "graph", "variables", "inputs", "groups", "start_times",
               "start_time_values", "auxiliaries", "constraints", "constraint_names", "boxes", "monitors",
               "outputs", "defaults", "counters")
+_OPTIONAL = ("extensions",)  # written only when some extension has something to say
+
+
+@dataclasses.dataclass(frozen=True)
+class DocumentSection:
+    """A part of spec documents that a package outside the core adds, under ``extensions.<name>``
+    (registered as an entry point of the group ``etasl.document_sections``, e.g. the estimators).
+
+    ``expressions(ctx)``: the expressions it refers to (they join the document's shared graph);
+    ``write(ctx, ref)``: its JSON data (``ref(expr)`` gives an expression's reference), or None when
+    the context has nothing for it; ``read(data, ctx, expr, path)``: declares it again in a context
+    being read (``expr(reference, path, expected_type)`` gives the expression), raising SpecError
+    that names the field (prefixed with ``path``).
+    """
+
+    expressions: Callable[[Context], list[Expr]]
+    write: Callable[[Context, Callable[[Expr], dict]], Any]
+    read: Callable[[Any, Context, Callable[..., Expr], str], None]
+
+
+SECTIONS_GROUP = "etasl.document_sections"
+
+
+@functools.cache
+def document_sections() -> dict[str, DocumentSection]:
+    """The registered sections by name, in name order (a canonical document lists them so)."""
+    entries = sorted(metadata.entry_points(group=SECTIONS_GROUP), key=lambda e: e.name)
+    return {entry.name: entry.load() for entry in entries}
 
 
 # ================================================================================================
@@ -197,6 +230,8 @@ class _DocumentWriter:
     def __init__(self, ctx: Context):
         self.ctx = ctx
         self.exprs = _context_expressions(ctx)
+        for section in document_sections().values():
+            self.exprs += section.expressions(ctx)
         leaves = self._declared_leaves()
         self.leaf_names = {symbol.name() for symbol, _ in leaves}
         self.auxiliaries = self._auxiliaries_in_order()
@@ -253,6 +288,14 @@ class _DocumentWriter:
         return self.refs[id(expr)]
 
     def document(self) -> dict[str, Any]:
+        doc = self._core_document()
+        extensions = {name: data for name, section in document_sections().items()
+                      if (data := section.write(self.ctx, self.ref)) is not None}
+        if extensions:
+            doc["extensions"] = extensions
+        return doc
+
+    def _core_document(self) -> dict[str, Any]:
         ctx = self.ctx
         return {
             "format": FORMAT,
@@ -434,7 +477,7 @@ def _parse_json(text: Any, max_bytes: int) -> Any:
         raise SerializationError(f"the document is not valid JSON: {err}") from None
 
 
-def _fields(value: Any, path: str, keys: tuple[str, ...]) -> dict[str, Any]:
+def check_fields(value: Any, path: str, keys: tuple[str, ...]) -> dict[str, Any]:
     """``value`` as an object with exactly the given keys."""
     if not isinstance(value, dict):
         raise SerializationError(f"{path or 'the document'}: expected an object, got {_json_type(value)}")
@@ -448,7 +491,7 @@ def _fields(value: Any, path: str, keys: tuple[str, ...]) -> dict[str, Any]:
     return value
 
 
-def _list(value: Any, path: str) -> list:
+def check_list(value: Any, path: str) -> list:
     if not isinstance(value, list):
         raise SerializationError(f"{path}: expected an array, got {_json_type(value)}")
     return value
@@ -467,7 +510,7 @@ def _integer(value: Any, path: str) -> int:
 
 
 def _items(value: Any, path: str) -> Iterator[tuple[str, Any]]:
-    for index, item in enumerate(_list(value, path)):
+    for index, item in enumerate(check_list(value, path)):
         yield f"{path}[{index}]", item
 
 
@@ -493,7 +536,7 @@ class _Graph:
     """The replayed node list: one CasADi SX per node, and the auxiliaries each node uses directly."""
 
     def __init__(self, nodes: Any, symbols: list[ca.SX], symbol_aux: list[int | None], max_nodes: int):
-        nodes = _list(nodes, "graph.nodes")
+        nodes = check_list(nodes, "graph.nodes")
         if len(nodes) > max_nodes:
             raise SerializationError(f"graph.nodes: {len(nodes)} nodes, the limit is {max_nodes}")
         self.values: list[ca.SX] = []
@@ -564,7 +607,9 @@ class _DocumentReader:
     """Checks a document field by field while building the Context it describes."""
 
     def __init__(self, doc: Any, max_nodes: int):
-        self.doc = _fields(_check_format(doc), "", _TOP_LEVEL)
+        doc = _check_format(doc)
+        self.extensions = doc.get("extensions", {})
+        self.doc = check_fields({k: v for k, v in doc.items() if k not in _OPTIONAL}, "", _TOP_LEVEL)
         self.max_nodes = max_nodes
         self.ctx = Context()
         self.graph: _Graph | None = None
@@ -581,7 +626,7 @@ class _DocumentReader:
         self._inputs(doc["inputs"])
         self._start_times(doc["start_times"], doc["start_time_values"])
         definitions = self._aux_placeholders(doc["auxiliaries"])
-        self._graph(_fields(doc["graph"], "graph", ("symbols", "nodes")))
+        self._graph(check_fields(doc["graph"], "graph", ("symbols", "nodes")))
         self._finish_auxiliaries(definitions)
         self._set_weights(weights)
         self._rows(doc["constraints"])
@@ -590,11 +635,12 @@ class _DocumentReader:
         self._monitors(doc["monitors"])
         self._outputs(doc["outputs"])
         self._counters(doc["counters"])
+        self._extensions(self.extensions)
         return self.ctx
 
     # --- declarations ----------------------------------------------------------------------------
     def _defaults(self, value: Any) -> None:
-        d = _fields(value, "defaults", ("K", "weight", "priority", "name", "name_counter"))
+        d = check_fields(value, "defaults", ("K", "weight", "priority", "name", "name_counter"))
         ctx = self.ctx
         ctx.defaultK = _decode_number(d["K"], "defaults.K")
         ctx.defaultweight = _decode_number(d["weight"], "defaults.weight")
@@ -603,7 +649,7 @@ class _DocumentReader:
         ctx.defaultname_counter = _integer(d["name_counter"], "defaults.name_counter")
 
     def _groups(self, value: Any) -> None:
-        g = _fields(value, "groups", ("known", "active"))
+        g = check_fields(value, "groups", ("known", "active"))
         known: list[str] = []
         for path, name in _items(g["known"], "groups.known"):
             name = _string(name, path)
@@ -632,7 +678,7 @@ class _DocumentReader:
         """Declares the variables; their weights (graph references) are set once the graph is read."""
         weights = []
         for index, (path, item) in enumerate(_items(value, "variables")):
-            v = _fields(item, path, ("name", "vartype", "initial", "weight"))
+            v = check_fields(item, path, ("name", "vartype", "initial", "weight"))
             name, vartype = _string(v["name"], f"{path}.name"), _string(v["vartype"], f"{path}.vartype")
             initial = _decode_number(v["initial"], f"{path}.initial")
             if vartype not in VARIABLE_TYPES:
@@ -656,7 +702,7 @@ class _DocumentReader:
 
     def _inputs(self, value: Any) -> None:
         for path, item in _items(value, "inputs"):
-            c = _fields(item, path, ("name", "type", "default"))
+            c = check_fields(item, path, ("name", "type", "default"))
             name, kind = _string(c["name"], f"{path}.name"), _string(c["type"], f"{path}.type")
             if kind not in INPUT_TYPES:
                 raise SerializationError(f"{path}.type: unknown input type {kind!r}; valid: {', '.join(INPUT_TYPES)}")
@@ -687,7 +733,7 @@ class _DocumentReader:
         """Creates the auxiliary symbols (definitions follow once the graph is read)."""
         definitions = []
         for path, item in _items(value, "auxiliaries"):
-            a = _fields(item, path, ("kind", "definition"))
+            a = check_fields(item, path, ("kind", "definition"))
             kind = _string(a["kind"], f"{path}.kind")
             if kind not in AUX_KINDS:
                 raise SerializationError(f"{path}.kind: unknown kind {kind!r}; valid: {', '.join(AUX_KINDS)}")
@@ -747,13 +793,13 @@ class _DocumentReader:
     # --- expressions -----------------------------------------------------------------------------
     @staticmethod
     def _reference_shape(ref: Any, path: str) -> tuple[type[Expr], list]:
-        r = _fields(ref, path, ("type", "nodes"))
+        r = check_fields(ref, path, ("type", "nodes"))
         name = r["type"]
         if not isinstance(name, str) or name not in EXPRESSION_TYPES:
             raise SerializationError(f"{path}.type: unknown expression type {_json_type(name)}; valid: "
                                      f"{', '.join(EXPRESSION_TYPES)}")
         cls = EXPRESSION_TYPES[name]
-        nodes = _list(r["nodes"], f"{path}.nodes")
+        nodes = check_list(r["nodes"], f"{path}.nodes")
         size = cls.SHAPE[0] * cls.SHAPE[1]
         if len(nodes) != size:
             raise SerializationError(f"{path}.nodes: a {name} has {size} elements, got {len(nodes)}")
@@ -799,12 +845,12 @@ class _DocumentReader:
             self.ctx.variables[name] = dataclasses.replace(variable, weight=self.expr(ref, path, Double))
 
     def _controller(self, value: Any, path: str) -> Controller:
-        c = _fields(value, path, ("kind", "params"))
+        c = check_fields(value, path, ("kind", "params"))
         kind = _string(c["kind"], f"{path}.kind")
         if kind not in CONTROLLERS:
             raise SerializationError(f"{path}.kind: unknown controller {kind!r}; valid: {', '.join(CONTROLLERS)}")
         names = tuple(CONTROLLERS[kind].defaults)
-        params = _fields(c["params"], f"{path}.params", names)
+        params = check_fields(c["params"], f"{path}.params", names)
         return Controller(kind, {k: self.expr(params[k], f"{path}.params.{k}", Double) for k in names})
 
     def _rows(self, value: Any) -> None:
@@ -812,7 +858,7 @@ class _DocumentReader:
                 "controller_lower", "controller_upper")
         seen: set[str] = set()
         for path, item in _items(value, "constraints"):
-            r = _fields(item, path, keys)
+            r = check_fields(item, path, keys)
             name, group = _string(r["name"], f"{path}.name"), self._group(r["group"], f"{path}.group")
             _unique(f"{group}.{name}", seen, path, "constraint row")
             priority = _integer(r["priority"], f"{path}.priority")
@@ -834,7 +880,7 @@ class _DocumentReader:
 
     def _boxes(self, value: Any) -> None:
         for path, item in _items(value, "boxes"):
-            b = _fields(item, path, ("name", "group", "variable", "lower", "upper", "tags"))
+            b = check_fields(item, path, ("name", "group", "variable", "lower", "upper", "tags"))
             variable = _string(b["variable"], f"{path}.variable")
             if variable not in self.ctx.variables:
                 raise SerializationError(f"{path}.variable: {variable!r} is not a variable of the document")
@@ -846,7 +892,7 @@ class _DocumentReader:
     def _monitors(self, value: Any) -> None:
         seen: set[str] = set()
         for path, item in _items(value, "monitors"):
-            m = _fields(item, path, ("name", "group", "expr", "lower", "upper", "actionname", "argument"))
+            m = check_fields(item, path, ("name", "group", "expr", "lower", "upper", "actionname", "argument"))
             name, group = _string(m["name"], f"{path}.name"), self._group(m["group"], f"{path}.group")
             _unique(f"{group}.{name}", seen, path, "monitor")
             self.ctx.monitors.append(Monitor(
@@ -857,11 +903,25 @@ class _DocumentReader:
 
     def _outputs(self, value: Any) -> None:
         for path, item in _items(value, "outputs"):
-            o = _fields(item, path, ("name", "expr"))
+            o = check_fields(item, path, ("name", "expr"))
             name = _string(o["name"], f"{path}.name")
             if name in self.ctx.outputs:
                 raise SerializationError(f"{path}: an output named {name!r} appears twice")
             self.ctx.outputs[name] = self.expr(o["expr"], f"{path}.expr")
+
+    def _extensions(self, value: Any) -> None:
+        if not isinstance(value, dict):
+            raise SerializationError(f"extensions: expected an object, got {_json_type(value)}")
+        sections = document_sections()
+        for name, data in value.items():
+            if name not in sections:
+                raise SerializationError(f"extensions.{name}: unknown section; known: {', '.join(sections) or 'none'}")
+            try:
+                sections[name].read(data, self.ctx, self.expr, f"extensions.{name}")
+            except SerializationError:
+                raise
+            except SpecError as err:
+                raise SerializationError(str(err)) from None
 
     def _counters(self, value: Any) -> None:
         if not isinstance(value, dict):

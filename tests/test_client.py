@@ -111,7 +111,7 @@ def test_the_client_api_subscribes_and_lists(served):
 
 
 def test_upload_with_an_online_estimator_and_its_status_line(served, capsys):
-    conveyor = Path(__file__).resolve().parent.parent / "examples" / "estimators" / "conveyor.lua"
+    conveyor = Path(__file__).resolve().parent.parent / "examples" / "estimators" / "conveyor.py"  # sent as a document
     assert main(["upload", "belt", str(conveyor), "--estimator", "conveyor", *connection(served)]) == 0
     with EtaslClient(served.network) as client:
         for _ in range(20):

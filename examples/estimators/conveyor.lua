@@ -12,6 +12,7 @@ local speed_psd = 1E-4    -- (m/s)^2 / s: how fast the belt speed may drift
 local x = Variable{context=ctx, name="x", vartype="robot", initial=0.0}
 local object_pos = Variable{context=ctx, name="object_pos", vartype="uncertainty", initial=0.0, weight=0.1^2}
 local belt_speed = Variable{context=ctx, name="belt_speed", vartype="uncertainty", initial=0.0, weight=0.2^2}
+ctx:createInputChannelScalar("camera", 0.0)  -- for conveyor.py's driver; the service takes measure/camera
 Constraint{context=ctx, name="track", expr=x - object_pos, K=K or 4.0}
 
 local camera = Meas{name="camera", typeName="measurement", model=object_pos - x, cov=camera_std^2}
