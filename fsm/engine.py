@@ -19,7 +19,8 @@ active leaf, the timers of time events and the event *queue*. A new statechart's
    wins over an inner one. Within one node the transitions are tried by priority number ``pn``,
    highest first, then in declaration order. A transition is *enabled* when its guard does not return
    false (guards are evaluated first) and one of its events is among the step's events (a transition
-   without events is enabled by any event). A transition ending on a connector is enabled only if a
+   without events is enabled by any event); one with ``await(e1, e2)`` needs, besides, all of its
+   awaited events received since its source was entered (this step's included). A transition ending on a connector is enabled only if a
    transition out of that connector is enabled too, and so on: a compound transition is evaluated as a
    whole before any part runs. The first complete path found is executed, segment by segment.
    If no path is enabled, nothing happens (and the events are dropped).
@@ -172,6 +173,7 @@ class Statechart:
         self._doo: dict[MState, Iterator[Any]] = {}
         self._timers: dict[str, float] = {}
         self._fired: set[str] = set()
+        self._received: dict[MTransition, set[str]] = {}  # of await transitions whose source is active
         self.error = None
 
     def restore(self, leaf: str) -> None:
@@ -195,6 +197,7 @@ class Statechart:
                 self._actchild[state.parent] = state
             for event in state.time_events:
                 self._timers[event.name] = now
+            self._received.update((tr, set()) for tr in state.outgoing if tr.awaits)
         self._act_leaf = chain[0]
         if chain[0].doo is None:
             self._done.add(chain[0])
@@ -240,6 +243,7 @@ class Statechart:
     # --- one step --------------------------------------------------------------------------------
     def _step_once(self) -> tuple[bool, bool]:
         events = self._take_events()
+        self._note_awaited(events)
         if self.root not in self._active:
             counted = self._enter_root(events)
             idle = not counted
@@ -304,7 +308,13 @@ class Statechart:
                 return [tr] + tail
         return None
 
+    def _note_awaited(self, events: list[str]) -> None:
+        for tr, received in self._received.items():
+            received.update(e for e in events if e in tr.awaits)
+
     def _enabled(self, tr: MTransition, names: set[str], events: list[str]) -> bool:
+        if tr.awaits and not tr.awaits <= self._received.get(tr, set()):
+            return False
         if tr.guard is not None:
             result = self._call(tr.guard, f"guard of {tr.label()}", tr, list(events))
             if result is not None and not result:
@@ -337,6 +347,7 @@ class Statechart:
         for event in node.time_events:
             self._timers[event.name] = now
             self._fired.discard(event.name)
+        self._received.update((tr, set()) for tr in node.outgoing if tr.awaits)
         self._record("enter", node.fqn)
         if node.is_leaf:
             self._act_leaf = node
@@ -354,6 +365,8 @@ class Statechart:
             self._exit(child)
         self._active.discard(node)
         self._done.discard(node)
+        for tr in node.outgoing:
+            self._received.pop(tr, None)
         if node.parent is not None and self._actchild.get(node.parent) is node:
             del self._actchild[node.parent]
         if self._act_leaf is node:

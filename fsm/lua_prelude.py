@@ -59,11 +59,13 @@ for _, name in ipairs({ "activate_cmd", "activate", "deactivate", "setFinishStat
     end
 end
 
-local modules = { rfsm = rfsm, rfsm_timeevent = rfsm.timeevent, ["rfsm.timeevent"] = rfsm.timeevent }
+-- await(e1, e2) is always understood (etasl.fsm.awaits); requiring rfsm_await is accepted for rFSM files
+local modules = { rfsm = rfsm, rfsm_timeevent = rfsm.timeevent, ["rfsm.timeevent"] = rfsm.timeevent,
+                  rfsm_await = {}, ["rfsm.await"] = {} }
 local function require(name)
     local m = modules[name]
     if m == nil then
-        error("require('" .. tostring(name) .. "'): a statechart file can only require rfsm and rfsm_timeevent", 2)
+        error("require('" .. tostring(name) .. "'): a statechart file can only require rfsm, rfsm_timeevent and rfsm_await", 2)
     end
     return m
 end

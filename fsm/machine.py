@@ -10,6 +10,8 @@
 * ``e_done`` in a transition's events becomes ``e_done@<full name of its source>``, the completion
   event only that source raises (so an ``e_done`` sent from outside does not trigger it);
 * ``e_after(t)`` becomes ``e_after(t)@<full name of its source>`` and a timer of that state;
+* ``await(e1, e2)`` becomes the events e1, e2 and the transition's ``awaits``: it is enabled once
+  all of them have been received while its source is active (see :mod:`etasl.fsm.awaits`);
 * each node's outgoing transitions are ordered by priority number, highest first, declaration order
   among equals.
 
@@ -25,6 +27,7 @@ from typing import Iterator
 
 from .errors import FsmModelError
 from .model import Connector, Hook, State, Transition
+from .awaits import parse_await
 from .timeevents import TimeEvent, parse_after
 
 ROOT = "root"
@@ -94,6 +97,7 @@ class MTransition:
     effect: Hook | None
     pn: float
     owner: MState
+    awaits: frozenset[str] = frozenset()  # all of these must have been received while src is active
 
     def label(self) -> str:
         events = ", ".join(self.written) if self.written else "any event"
@@ -180,8 +184,10 @@ def _resolve(owner: MState, decl: Transition, root: MState) -> MTransition:
             raise FsmModelError(f"{where}: it ends on the composite state {target.fqn}, which has no initial "
                                 "connector (add a transition from 'initial' inside it)")
         tgt = target.initial
-    events = _expand_events(decl.events, src, where)
-    return MTransition(src, tgt, target, events, decl.events, decl.guard, decl.effect, decl.pn, owner)
+    events, awaits = _expand_awaits(decl.events, src, where)
+    events = _expand_events(events, src, where)
+    awaits = frozenset(_expand_events(awaits, src, where))
+    return MTransition(src, tgt, target, events, decl.events, decl.guard, decl.effect, decl.pn, owner, awaits)
 
 
 def _lookup(owner: MState, ref: str, root: MState, what: str) -> MNode:
@@ -202,6 +208,24 @@ def _lookup(owner: MState, ref: str, root: MState, what: str) -> MNode:
             raise FsmModelError(f"{what} {ref!r}: {node.fqn} has no node {part!r} (it has: {known})")
         node = children[part]
     return node
+
+
+def _expand_awaits(events: tuple[str, ...] | None, src: MNode,
+                   where: str) -> tuple[tuple[str, ...] | None, tuple[str, ...]]:
+    """(the events with each ``await(...)`` replaced by its events, the awaited events)."""
+    if events is None:
+        return None, ()
+    plain, awaits = [], []
+    for event in events:
+        names = parse_await(event)
+        if names is None:
+            plain.append(event)
+            continue
+        if not isinstance(src, MState):
+            raise FsmModelError(f"{where}: an await event needs a state as source, {src.fqn} is a connector")
+        plain += names
+        awaits += names
+    return tuple(dict.fromkeys(plain)), tuple(dict.fromkeys(awaits))
 
 
 def _expand_events(events: tuple[str, ...] | None, src: MNode, where: str) -> tuple[str, ...] | None:

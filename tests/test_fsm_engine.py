@@ -414,6 +414,45 @@ def test_e_after_fires_once_after_the_source_state_was_entered():
     assert sc.entered() == ["root", "a", "b", "a", "b"]
 
 
+def motor_statechart():
+    """rFSM's await example: off -> on once both e_motor_on and e_checks_passed were received."""
+    return state(
+        trans(src="initial", tgt="notready"),
+        trans(src="notready", tgt="ready", events=["e_ready"]),
+        notready=state(),
+        ready=state(
+            trans(src="initial", tgt="off"),
+            trans(src="off", tgt="on", events=["await(e_motor_on, 'e_checks_passed')"]),
+            trans(src="on", tgt="off", events=["e_stop"]),
+            off=state(), on=state()))
+
+
+def test_await_fires_once_all_its_events_came_in_different_steps():
+    waiting = [["e_ready"], ["e_motor_on"], ["e_foo"]]
+    assert run(motor_statechart(), *waiting).active_leaf == "root.ready.off"
+    assert run(motor_statechart(), *waiting, ["e_checks_passed"]).active_leaf == "root.ready.on"
+    assert run(motor_statechart(), ["e_ready"], ["e_checks_passed", "e_motor_on"]).active_leaf == "root.ready.on"
+
+
+def test_await_counts_only_what_its_source_state_saw_and_starts_afresh_on_each_visit():
+    before_off = [["e_motor_on"], ["e_ready"], ["e_checks_passed"]]  # notready was active at e_motor_on
+    assert run(motor_statechart(), *before_off).active_leaf == "root.ready.off"
+    assert run(motor_statechart(), *before_off, ["e_motor_on"]).active_leaf == "root.ready.on"
+    revisit = [*before_off, ["e_motor_on"], ["e_stop"], ["e_checks_passed"]]  # the first visit's count no more
+    assert run(motor_statechart(), *revisit).active_leaf == "root.ready.off"
+    assert run(motor_statechart(), *revisit, ["e_motor_on"]).active_leaf == "root.ready.on"
+
+
+def test_await_from_a_connector_or_without_events_is_refused():
+    from etasl.fsm import FsmModelError
+
+    bad = state(trans(src="initial", tgt="a", events=["await(e_x, e_y)"]), a=state())
+    with pytest.raises(FsmModelError, match="an await event needs a state as source, root.initial is a connector"):
+        build(bad)
+    with pytest.raises(FsmModelError, match="list one or more event names"):
+        build(state(trans(src="initial", tgt="a"), trans(src="a", tgt="a", events=["await(e_x, )"]), a=state()))
+
+
 def test_time_events_of_an_enclosing_state_fire_while_a_substate_is_active():
     clock = RecordingContext()
     root = state(trans(src="initial", tgt="c"), trans(src="c", tgt="timeout", events=["e_after(2)"]),

@@ -217,3 +217,16 @@ def test_etasl_simulate_task_lua_with_fsm_lua(tmp_path, capsys):
                  "--duration", "45", "--out", str(out)]) == 0
     assert "statechart in root.finish" in capsys.readouterr().out
     assert out.read_text().splitlines()[-1].endswith("going_to_neutral.e_arrived,root.going_to_neutral")
+
+
+def test_rfsm_await_in_lua():
+    machine = lua("""
+        local rfsm = require("rfsm")
+        require("rfsm_await")
+        return rfsm.state {
+            off = rfsm.state{}, on = rfsm.state{},
+            rfsm.trans{ src='initial', tgt='off' },
+            rfsm.trans{ src='off', tgt='on', events={ "await('e_motor_on', 'e_checks_passed')" } },
+        }""")
+    assert started(machine, ["e_motor_on"]).active_leaf == "root.off"
+    assert started(machine, ["e_motor_on"], ["e_foo"], ["e_checks_passed"]).active_leaf == "root.on"
