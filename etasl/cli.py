@@ -94,6 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--lua-max-instructions", type=int, default=None, metavar="N",
                      help="instruction cap of a Lua spec (default 50,000,000)")
     sim.set_defaults(run=_simulate)
+    from .pbd.commands import add_pbd_commands
+
+    add_pbd_commands(commands)
     order = {name: i for i, name in enumerate(COMMAND_ORDER)}
     for entry in sorted(metadata.entry_points(group=COMMANDS_GROUP), key=lambda e: order.get(e.name, len(order))):
         entry.load()(commands)

@@ -2,8 +2,8 @@
 
 Spec documents go through ``etasl.document.loads`` (data only, size and node limits). Lua task files
 go through the Lua front-end (``etasl.lua``), which runs them in its sandbox with memory and
-instruction limits. Statecharts (``*.fsm.lua``) and robot descriptions (``.urdf``) are not task
-files. Nothing here executes Python from a file. The build runs in the context's own worker
+instruction limits. Statecharts (``*.fsm.lua``), robot descriptions (``.urdf``) and trajectory
+models (``*.pbd.json``) are not task files. Nothing here executes Python from a file. The build runs in the context's own worker
 process, so a build that crashes or hangs takes nothing else with it.
 """
 
@@ -15,14 +15,17 @@ from typing import Mapping, Sequence
 
 from etasl.context import Context
 from etasl.errors import SpecError
+from etasl.pbd.model_file import SUFFIX as MODEL_SUFFIX
 
 from .protocol import SpecFile
 
 
 def task_files(files: Sequence[SpecFile], statechart: str | None = None) -> list[SpecFile]:
     """The files that define the task, in upload order: not the statecharts (``*.fsm.lua`` and the one
-    named by the ``fsm`` setting), not the robot descriptions."""
-    return [f for f in files if f.name.endswith((".lua", ".json")) and not f.is_statechart and f.name != statechart]
+    named by the ``fsm`` setting), not the robot descriptions, not the trajectory models (``*.pbd.json``,
+    which a Lua task reads)."""
+    return [f for f in files if f.name.endswith((".lua", ".json")) and not f.name.endswith(MODEL_SUFFIX)
+            and not f.is_statechart and f.name != statechart]
 
 
 def build_context(files: Sequence[SpecFile], params: Mapping[str, object] | None = None,

@@ -107,15 +107,16 @@ def test_every_form_of_the_table_constructors_builds_the_python_context(tmp_path
 def test_ctx_and_time_are_globals_and_the_libraries_resolve(tmp_path):
     ctx = lua(tmp_path, """
     assert(type(ctx) == "table" and time ~= nil)
-    for _, name in ipairs({"context", "geometric", "geometric3", "robot_definitions", "task_library"}) do
+    for _, name in ipairs({"context", "geometric", "geometric3", "robot_definitions", "task_library", "pbd"}) do
         assert(require(name), name)
     end
     assert(type(Constraint) == "function" and type(distance_line_line) == "function")
     assert(type(CollisionConstraint) == "function" and type(Robot_bimanual) == "function")
+    assert(type(DemonstratedTrajectory) == "function")
     """)
     assert isinstance(ctx, Context)
     assert set(LIBRARIES) == {"context", "geometric", "geometric3", "robot_definitions", "task_library",
-                              "estimcontext"}
+                              "estimcontext", "pbd"}
 
 
 def test_every_expression_function_is_a_global(tmp_path):

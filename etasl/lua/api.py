@@ -18,6 +18,7 @@ from ..context import INPUT_TYPES, VARIABLE_TYPES, Context
 from ..errors import SpecError
 from ..expr import Double, Expr, Frame, Quaternion, Rotation, Twist, Vector, Wrench
 from ..motionprofile import MotionProfileTrapezoidal
+from ..pbd.task import DemonstratedTrajectory
 from ..robot import UrdfExpr
 from ..tasklib import LinkPair
 from .values import NamedValues, as_mapping, to_number
@@ -270,8 +271,18 @@ MOTION_PROFILE_METHODS: dict[str, Method] = {
 #: Python classes of the objects a spec can hold, and their tag (the name of their Lua metatable).
 OBJECT_TAGS: dict[type, str] = {
     Context: "Context", UrdfExpr: "UrdfExpr", MotionProfileTrapezoidal: "MotionProfile", LinkPair: "LinkPair",
-    NamedValues: "NamedValues",
+    NamedValues: "NamedValues", DemonstratedTrajectory: "DemonstratedTrajectory",
 }
+
+# --- programming by demonstration: what DemonstratedTrajectory{} returns --------------------------------
+TRAJECTORY_METHODS: dict[str, Method] = {
+    "at": DemonstratedTrajectory.at,  # p(s, x) at another progress
+    "points": lambda t, count: [{"s": s, "position": p} for s, p in t.points(int(to_number(count, "points: count")))],
+    "mean": lambda t, s: t.model.expression(s),  # b(s), the mean trajectory, as an expression
+    "mean_at": lambda t, s: t.model.position(to_number(s, "mean_at: s")).tolist(),  # b(s) as numbers
+}
+TRAJECTORY_FIELDS = ("name", "position", "progress", "progress_name", "shape", "shape_names", "duration_input")
+READ_ONLY_TAGS = ("DemonstratedTrajectory",)
 
 # --- what the original has and etasl does not ----------------------------------------------------------
 

@@ -49,6 +49,7 @@ class Bridge:
                  resolve_file: Callable[[str], str], resolve_param: Callable[[str], tuple[str, str]]):
         self.sandbox = sandbox
         self.find_module = module_finder
+        self.resolve_file = resolve_file
         self.methods: dict[str, dict[str, Callable[..., Any]]] = {
             tag: {**api.COMMON, **methods} for tag, methods in api.EXPRESSION_METHODS.items()
         }
@@ -57,7 +58,9 @@ class Bridge:
         self.methods["MotionProfile"] = dict(api.MOTION_PROFILE_METHODS)
         self.methods["LinkPair"] = {}
         self.methods["NamedValues"] = {}
-        self.fields = {"Context": api.CONTEXT_FIELDS, "UrdfExpr": api.URDF_FIELDS}
+        self.methods["DemonstratedTrajectory"] = dict(api.TRAJECTORY_METHODS)
+        self.fields = {"Context": api.CONTEXT_FIELDS, "UrdfExpr": api.URDF_FIELDS,
+                       "DemonstratedTrajectory": api.TRAJECTORY_FIELDS}
         self.wrap: Callable[[Any, str], Any] | None = None  # B.wrap, set once _bridge.lua has run
 
     # --- the table _bridge.lua receives ---------------------------------------------------------
@@ -184,9 +187,12 @@ class Bridge:
         raise SpecError(f"{prefix} {key!r}{hint}" + (f"\n  available: {', '.join(known)}" if known else ""))
 
     def getfield(self, tag: str, obj: Any, name: str) -> tuple:
-        return self.export(getattr(obj, name))
+        value = getattr(obj, name)
+        return self.export(list(value) if isinstance(value, tuple) else value)  # a tuple would be several results
 
     def setfield(self, tag: str, obj: Any, name: str, value: Any) -> None:
+        if tag in api.READ_ONLY_TAGS:
+            raise SpecError(f"{tag}.{name} is read-only")
         current = getattr(obj, name)
         if isinstance(current, bool):
             if not isinstance(value, bool):
@@ -212,7 +218,7 @@ class Bridge:
 
     # --- table constructors -------------------------------------------------------------------------
     def table_call(self, kind: str, table: Any) -> tuple:
-        return self.export(fields.call(kind, dict(table.items())))
+        return self.export(fields.call(kind, dict(table.items()), self.resolve_file))
 
     @staticmethod
     def not_a_table(kind: str, value: Any) -> None:

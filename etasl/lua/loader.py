@@ -22,7 +22,7 @@ from .bridge import Bridge
 from .diagnostics import SourceFiles, spec_error
 
 #: The Lua libraries shipped in etasl/lua/lib (files whose name starts with "_" are private).
-LIBRARIES = ("context", "geometric", "geometric3", "robot_definitions", "task_library", "estimcontext")
+LIBRARIES = ("context", "geometric", "geometric3", "robot_definitions", "task_library", "estimcontext", "pbd")
 
 #: Libraries of the original (or of Lua) that a spec may require but that etasl does not provide.
 NOT_AVAILABLE = {
@@ -134,7 +134,7 @@ class LuaSession:
             candidate = (folder / path).resolve()
             if candidate.is_relative_to(folder.resolve()) and candidate.is_file():
                 return str(candidate)
-        raise SpecError(f"readFromFile({path!r}): here a spec reads only robots of example-robot-data by name "
+        raise SpecError(f"file {path!r}: here a spec reads only robots of example-robot-data by name "
                         f"({', '.join(sorted(ROBOTS)[:6])}, ...) and files uploaded with it")
 
     def resolve_param(self, name: Any) -> tuple[str, str]:
@@ -193,6 +193,7 @@ LIBRARY_GLOBALS = {
     "robot_definitions": ("Robot_bimanual", "PR2_START"),
     "task_library": ("CollisionConstraint", "desired_joint_positions", "link_distance"),
     "estimcontext": ("Meas", "Estimator"),
+    "pbd": ("DemonstratedTrajectory",),
 }
 _NIL_GLOBAL = re.compile(r"a nil value \(global '(\w+)'\)")
 

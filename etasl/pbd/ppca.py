@@ -49,7 +49,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy import linalg, stats
+from scipy import linalg
 
 from ..errors import SpecError
 
@@ -104,7 +104,9 @@ class Consistency:
     @property
     def p_value(self) -> float:
         """The probability of an NIS at least this large for an observation from the model."""
-        return float(stats.chi2.sf(self.nis, self.dof))
+        from scipy.stats import chi2  # scipy.stats takes 0.3 s to import: only when asked
+
+        return float(chi2.sf(self.nis, self.dof))
 
 
 @dataclass(frozen=True)
@@ -271,7 +273,9 @@ def consistency(h_o: np.ndarray, residual: np.ndarray, variance: float, prior: G
         projected = h_o.T @ innovation
         nis -= float(projected @ linalg.solve(information, projected, assume_a="pos")) / variance**2
     dof = innovation.size
-    return Consistency(nis, dof, float(stats.chi2.ppf(probability, dof)), probability)
+    from scipy.stats import chi2
+
+    return Consistency(nis, dof, float(chi2.ppf(probability, dof)), probability)
 
 
 def _check_prior(prior: Gaussian, q: int) -> None:

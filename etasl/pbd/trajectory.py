@@ -31,7 +31,6 @@ from typing import Sequence
 
 import casadi as ca
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from ..errors import SpecError
 from ..expr import Double, Vector
@@ -200,6 +199,8 @@ def _coefficients(knots: np.ndarray, values: np.ndarray, method: str) -> np.ndar
     if method == "linear":
         zero = np.zeros_like(dy)
         return np.stack([dy, zero, zero], axis=1)
+    from scipy.interpolate import CubicSpline  # imported when a model is built: Lua specs load faster
+
     slopes = CubicSpline(knots, values, axis=0, bc_type="not-a-knot")(knots, 1)
     m0, m1 = h * slopes[:-1], h * slopes[1:]
     return np.stack([m0, 3 * dy - 2 * m0 - m1, m0 + m1 - 2 * dy], axis=1)

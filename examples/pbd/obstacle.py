@@ -15,6 +15,8 @@ plane (the soft prior constraints pull x to its prior mean in the prior's metric
 
 Run:  etasl simulate examples/pbd/obstacle.py --duration 5 --out out/pbd_obstacle.csv
       etasl simulate examples/pbd/obstacle.py --duration 5 --set obstacle=0
+
+obstacle.lua is the same task in Lua, reading the model from a file (see its header).
 """
 
 from functools import lru_cache
@@ -71,6 +73,19 @@ def model() -> TrajectoryModel:
     return TrajectoryModel.fit(prepare(demonstrations(), n_points=N_POINTS))
 
 
+def write_demonstrations(folder) -> list:
+    """The demonstrations as CSV files (time, x, y, z), the input of `etasl pbd fit`."""
+    from pathlib import Path
+
+    paths = []
+    for k, (time, positions) in enumerate(demonstrations()):
+        path = Path(folder) / f"demonstration_{k}.csv"
+        rows = np.column_stack([time, positions])
+        np.savetxt(path, rows, delimiter=",", header="time,x,y,z", comments="", fmt="%.17g")
+        paths.append(path)
+    return paths
+
+
 def plane_distance(p):
     """Signed distance of a point expression to the plane, positive on the free side."""
     return dot(constant(PLANE_NORMAL), p - constant(PLANE_POINT))
@@ -79,10 +94,9 @@ def plane_distance(p):
 def spec(ctx, params=None):
     params = params or {}
     m = model()
+    traj = demonstrated_trajectory(ctx, "demo", m)
     start = m.position(0.0)
     robot = vector(*(ctx.variable(axis, vartype="robot", initial=float(v)) for axis, v in zip("xyz", start)))
-
-    traj = demonstrated_trajectory(ctx, "demo", m)
     ctx.constraint(name="follow", expr=robot - traj.position, K=4, weight=1, priority=2)
 
     if float(params.get("obstacle", 1.0)):

@@ -1,0 +1,17 @@
+-- require("pbd"): programming by demonstration (etasl.pbd) in a Lua spec.
+-- DemonstratedTrajectory{ context = ctx, name = '...', model = 'file.pbd.json', duration = seconds
+--                         (or progress = expression), weight, K, progress_weight, progress_K, start_time }
+-- declares the shape parameters x (and the progress s) of a fitted trajectory model as feature
+-- variables with the soft constraints that keep them likely, and returns the trajectory:
+--   traj.position      p(s, x): a Vector for 3 dof, else a list of scalar expressions
+--   traj:at(s)         p at another progress value or expression
+--   traj.progress, traj.shape, traj.shape_names, traj.progress_name, traj.duration_input
+-- A model file comes from `etasl pbd fit` (or etasl.pbd.model_file.save_model); the file is found
+-- like readFromFile's (beside the spec; in the service, among the files uploaded with it).
+
+local B = ...
+require("context")
+
+function DemonstratedTrajectory(arg) return B.table_call("DemonstratedTrajectory", arg) end
+
+return { DemonstratedTrajectory = DemonstratedTrajectory }

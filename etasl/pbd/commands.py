@@ -1,0 +1,108 @@
+"""``etasl pbd fit``: a trajectory model from demonstrations in CSV files, written as a model file.
+
+Each CSV file is one demonstration: a header row, then one row per sample with a ``time`` column and
+one column per degree of freedom (``--columns x,y,z``; default: every column but time, in file
+order). The model file (``*.pbd.json``, see :mod:`etasl.pbd.model_file`) is what a Lua spec names in
+``DemonstratedTrajectory{ model = ... }`` and what is uploaded with it to the service.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SpecError
+from .demonstrations import DEFAULT_POINTS, Demonstration, demonstration, prepare
+from .model_file import SUFFIX, save_model
+from .ppca import DEFAULT_EXPLAINED
+from .trajectory import METHODS, TrajectoryModel
+
+
+def read_demonstration(path: Path, columns: list[str] | None, time_column: str = "time") -> Demonstration:
+    """One demonstration from a CSV file; a SpecError names the file, line and column that are wrong."""
+    try:
+        with path.open(newline="") as f:
+            rows = list(csv.reader(f))
+    except OSError as error:
+        raise SpecError(f"{path}: cannot be read: {error.strerror}") from None
+    if not rows:
+        raise SpecError(f"{path}: empty file; expected a header row ({time_column}, then the degrees of freedom)")
+    header = [h.strip() for h in rows[0]]
+    if time_column not in header:
+        raise SpecError(f"{path}:1: no column {time_column!r}; the columns are {', '.join(header)}")
+    wanted = columns or [h for h in header if h != time_column]
+    missing = [c for c in wanted if c not in header]
+    if missing or not wanted:
+        raise SpecError(f"{path}:1: no column {missing[0]!r}; the columns are {', '.join(header)}" if missing
+                        else f"{path}:1: no column besides {time_column!r}")
+    indices = [header.index(c) for c in [time_column, *wanted]]
+    values = np.empty((len(rows) - 1, len(indices)))
+    for line, row in enumerate(rows[1:], start=2):
+        for j, index in enumerate(indices):
+            values[line - 2, j] = _number(row, index, f"{path}:{line}: column {header[index]!r}")
+    try:
+        return demonstration(values[:, 0], values[:, 1:])
+    except SpecError as error:
+        raise SpecError(f"{path}: {error}") from None
+
+
+def _number(row: list[str], index: int, where: str) -> float:
+    if index >= len(row):
+        raise SpecError(f"{where}: missing value (the row has {len(row)} fields)")
+    try:
+        value = float(row[index])
+    except ValueError:
+        raise SpecError(f"{where}: {row[index]!r} is not a number") from None
+    if not math.isfinite(value):
+        raise SpecError(f"{where}: {row[index]!r} is not a finite number")
+    return value
+
+
+def fit_files(paths: list[Path], columns: list[str] | None = None, n_points: int = DEFAULT_POINTS,
+              n_modes: int | str | None = "auto", explained: float = DEFAULT_EXPLAINED, method: str = "cubic",
+              path_length: bool = False) -> TrajectoryModel:
+    demos = [read_demonstration(p, columns) for p in paths]
+    return TrajectoryModel.fit(prepare(demos, n_points, path_length), n_modes, explained, method)
+
+
+def run_fit(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    if not out.name.endswith(SUFFIX):
+        raise SpecError(f"--out {out}: a model file's name ends in {SUFFIX} (the service tells it from a spec by that)")
+    columns = [c.strip() for c in args.columns.split(",") if c.strip()] if args.columns else None
+    modes = args.modes if args.modes in ("auto", "all") else _modes(args.modes)
+    model = fit_files([Path(p) for p in args.demonstrations], columns, args.points,
+                      None if modes == "all" else modes, args.explained, args.method, args.path_length)
+    save_model(model, out)
+    duration = f", mean duration {model.duration:.3g} s" if model.duration is not None else ""
+    print(f"{out}: {model.n_modes} mode(s) explaining {100 * model.ppca.explained_variance_ratio:.1f} % of the "
+          f"variance of {len(args.demonstrations)} demonstrations, {model.dof} dof, {model.n_points} points{duration}")
+    return 0
+
+
+def _modes(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise SpecError(f"--modes {text!r}: a number of modes, auto or all") from None
+
+
+def add_pbd_commands(commands: argparse._SubParsersAction) -> None:
+    pbd = commands.add_parser("pbd", help="programming by demonstration: fit trajectory models")
+    sub = pbd.add_subparsers(dest="pbd_command", required=True)
+    fit = sub.add_parser("fit", help="fit a trajectory model (pPCA) to demonstrations in CSV files")
+    fit.add_argument("demonstrations", nargs="+", help="CSV files, one demonstration each: time and the dof columns")
+    fit.add_argument("--out", required=True, help=f"the model file to write (name ending in {SUFFIX})")
+    fit.add_argument("--columns", help="the dof columns, comma-separated (default: all but time)")
+    fit.add_argument("--points", type=int, default=DEFAULT_POINTS,
+                     help=f"progress samples per demonstration (default {DEFAULT_POINTS})")
+    fit.add_argument("--modes", default="auto", help="number of modes, auto (default) or all")
+    fit.add_argument("--explained", type=float, default=DEFAULT_EXPLAINED,
+                     help=f"with --modes auto: the variance the modes explain (default {DEFAULT_EXPLAINED})")
+    fit.add_argument("--method", choices=METHODS, default="cubic", help="interpolation in the progress")
+    fit.add_argument("--path-length", action="store_true", help="progress by path length instead of time")
+    fit.set_defaults(run=run_fit)
