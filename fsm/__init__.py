@@ -4,7 +4,7 @@ entry and exit actions activate and deactivate groups of constraints.
 * :mod:`.model`: ``state``, ``trans``/``transition``, ``conn``/``connector`` (the Python syntax);
 * :mod:`.machine`: ``build``: references, completion and time events, checks;
 * :mod:`.engine`: ``Statechart``: rFSM's step and run semantics, introspection;
-* :mod:`.timeevents`: ``e_after(seconds)``;
+* :mod:`.timeevents`: ``e_after(seconds)``, ``e_at(time)``;
 * :mod:`.actions`: hooks ``activate``, ``finish``, ``send``;
 * :mod:`.interface`: the small interface a statechart drives a task through;
 * :mod:`.lua_loader`: the rFSM Lua syntax; :mod:`.loader`: statechart files (.lua, .py);
@@ -18,10 +18,10 @@ from .errors import FsmActionError, FsmError, FsmModelError
 from .interface import ContextHandle, RecordingContext
 from .machine import Machine, build
 from .model import Connector, State, Transition, conn, connector, state, trans, transition
-from .timeevents import e_after
+from .timeevents import e_after, e_at
 
 __all__ = [
     "ContextHandle", "Connector", "FsmActionError", "FsmError", "FsmModelError", "Machine", "Record",
     "RecordingContext", "State", "Statechart", "Transition", "activate", "build", "conn", "connector",
-    "e_after", "finish", "send", "sequence", "state", "trans", "transition",
+    "e_after", "e_at", "finish", "send", "sequence", "state", "trans", "transition",
 ]

@@ -408,7 +408,7 @@ class Statechart:
         states = [node, *node.ancestors()] if node is not None else sorted(self._active, key=lambda s: s.fqn)
         for state in states:
             for event in state.time_events:
-                if event.name not in self._fired and now > self._timers.get(event.name, now) + event.seconds:
+                if event.name not in self._fired and event.due(self._timers.get(event.name, now), now):
                     self._fired.add(event.name)
                     self.send_events(event.name)
 

@@ -6,8 +6,9 @@ Its globals are the sandbox's plus:
 
 * ``rfsm``: ``rfsm.state{}`` (aliases ``sista``, ``csta``), ``rfsm.trans{}`` / ``rfsm.transition{}``,
   ``rfsm.conn{}`` / ``rfsm.connector{}``, ``rfsm.yield`` (in a ``doo``: ``rfsm.yield(true)`` = idle),
-  ``rfsm.send_events(fsm, ...)``, ``rfsm.get_actleaf_fqn(fsm)``, ``rfsm.e_after(seconds)``
-  (also ``rfsm.timeevent.e_after``); ``require('rfsm')`` and ``require('rfsm_timeevent')`` return them,
+  ``rfsm.send_events(fsm, ...)``, ``rfsm.get_actleaf_fqn(fsm)``, ``rfsm.e_after(seconds)``,
+  ``rfsm.e_at(time)`` (also ``rfsm.timeevent.e_after``, ``rfsm.timeevent.e_at``); ``require('rfsm')``
+  and ``require('rfsm_timeevent')`` return them,
   ``require('rfsm_await')`` is accepted (``await(e1, e2)`` events always work, see :mod:`etasl.fsm.awaits`);
 * ``ctx``: the coordination view of the task context: ``ctx:activate_cmd(cmd)``, ``ctx:activate(name)``,
   ``ctx:deactivate(name)``, ``ctx:setFinishStatus()``. It acts on the task of the statechart that is

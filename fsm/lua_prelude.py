@@ -27,12 +27,15 @@ local function maker(kind)
     end
 end
 
-local function e_after(seconds)
-    if type(seconds) ~= "number" then
-        error("e_after takes a number of seconds, got a " .. type(seconds), 2)
+local function time_event(kind)
+    return function(seconds)
+        if type(seconds) ~= "number" then
+            error(kind .. " takes a number of seconds, got a " .. type(seconds), 2)
+        end
+        return kind .. "(" .. tostring(seconds) .. ")"
     end
-    return "e_after(" .. tostring(seconds) .. ")"
 end
+local e_after, e_at = time_event("e_after"), time_event("e_at")
 
 local rfsm = {}
 rfsm.state = maker("state")
@@ -42,8 +45,8 @@ rfsm.connector = rfsm.conn
 rfsm.trans = maker("transition")
 rfsm.transition = rfsm.trans
 rfsm.yield = coroutine.yield
-rfsm.e_after = e_after
-rfsm.timeevent = { e_after = e_after }
+rfsm.e_after, rfsm.e_at = e_after, e_at
+rfsm.timeevent = { e_after = e_after, e_at = e_at }
 function rfsm.send_events(fsm, ...) send(...) end
 function rfsm.get_actleaf_fqn(fsm) return actleaf() end
 function rfsm.load(file)

@@ -9,7 +9,8 @@
   a transition ending on a composite state ends on that state's ``initial`` connector;
 * ``e_done`` in a transition's events becomes ``e_done@<full name of its source>``, the completion
   event only that source raises (so an ``e_done`` sent from outside does not trigger it);
-* ``e_after(t)`` becomes ``e_after(t)@<full name of its source>`` and a timer of that state;
+* ``e_after(t)`` and ``e_at(t)`` become ``e_after(t)@<full name of its source>`` (``e_at(t)@...``)
+  and a timer of that state;
 * ``await(e1, e2)`` becomes the events e1, e2 and the transition's ``awaits``: it is enabled once
   all of them have been received while its source is active (see :mod:`etasl.fsm.awaits`);
 * each node's outgoing transitions are ordered by priority number, highest first, declaration order
@@ -22,13 +23,14 @@ nowhere, states that are never entered and completion transitions that can never
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Iterator
 
+from .awaits import parse_await
 from .errors import FsmModelError
 from .model import Connector, Hook, State, Transition
-from .awaits import parse_await
-from .timeevents import TimeEvent, parse_after
+from .timeevents import parse_time_event
 
 ROOT = "root"
 DONE = "e_done"
@@ -233,15 +235,15 @@ def _expand_events(events: tuple[str, ...] | None, src: MNode, where: str) -> tu
         return None
     expanded = []
     for event in events:
-        seconds = parse_after(event)
+        timer = parse_time_event(event)
         if event == DONE:
             event = f"{DONE}@{src.fqn}"
-        elif seconds is not None:
+        elif timer is not None:
             if not isinstance(src, MState):
                 raise FsmModelError(f"{where}: a time event needs a state as source, {src.fqn} is a connector")
             event = f"{event}@{src.fqn}"
             if all(t.name != event for t in src.time_events):
-                src.time_events.append(TimeEvent(event, seconds))
+                src.time_events.append(dataclasses.replace(timer, name=event))
         expanded.append(event)
     return tuple(expanded)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from etasl.fsm import (FsmActionError, RecordingContext, Statechart, activate, build, conn, e_after, send,
+from etasl.fsm import (FsmActionError, RecordingContext, Statechart, activate, build, conn, e_after, e_at, send,
                        state, trans)
 
 
@@ -387,12 +387,18 @@ def test_relative_initial_target_refines_the_default_entry():
 
 
 # --- time events ---------------------------------------------------------------------------------
-def test_e_after_fires_once_after_the_source_state_was_entered():
+def timed(event: str) -> tuple[Statechart, RecordingContext]:
+    """A statechart a -> b on a time event, b -> a on e_back, started at clock time 0."""
     clock = RecordingContext()
-    root = state(trans(src="initial", tgt="a"), trans(src="a", tgt="b", events=[e_after(1.5)]),
+    root = state(trans(src="initial", tgt="a"), trans(src="a", tgt="b", events=[event]),
                  trans(src="b", tgt="a", events=["e_back"]), a=state(), b=state())
     sc = Statechart(build(root), ctx=clock)
     sc.run()
+    return sc, clock
+
+
+def test_e_after_fires_once_after_the_source_state_was_entered():
+    sc, clock = timed(e_after(1.5))
     for t in (0.5, 1.0, 1.5):
         clock.time = t
         sc.run()
@@ -451,6 +457,22 @@ def test_await_from_a_connector_or_without_events_is_refused():
         build(bad)
     with pytest.raises(FsmModelError, match="list one or more event names"):
         build(state(trans(src="initial", tgt="a"), trans(src="a", tgt="a", events=["await(e_x, )"]), a=state()))
+
+
+def test_e_at_fires_once_when_the_clock_passes_its_time_in_the_source_state():
+    sc, clock = timed(e_at(2.0))
+    clock.time = 2.0
+    sc.run()
+    sc.run()
+    assert sc.active_leaf == "root.a"  # not before the clock passes 2
+    clock.time = 2.01
+    sc.run()
+    sc.run()
+    assert sc.active_leaf == "root.b"
+    sc.send_events("e_back")
+    sc.run()  # entered again after the time: due at once
+    sc.run()
+    assert sc.entered() == ["root", "a", "b", "a", "b"] and e_at(2.0) == "e_at(2)"
 
 
 def test_time_events_of_an_enclosing_state_fire_while_a_substate_is_active():

@@ -230,3 +230,22 @@ def test_rfsm_await_in_lua():
         }""")
     assert started(machine, ["e_motor_on"]).active_leaf == "root.off"
     assert started(machine, ["e_motor_on"], ["e_foo"], ["e_checks_passed"]).active_leaf == "root.on"
+
+
+def test_rfsm_time_events_in_lua():
+    clock = RecordingContext()
+    machine = lua("""
+        local rfsm = require("rfsm")
+        local te = require("rfsm_timeevent")
+        return rfsm.state {
+            a = rfsm.state{}, b = rfsm.state{}, c = rfsm.state{},
+            rfsm.trans{ src='initial', tgt='a' },
+            rfsm.trans{ src='a', tgt='b', events={ te.e_at(1) } },
+            rfsm.trans{ src='b', tgt='c', events={ rfsm.e_after(0.5) } },
+        }""")
+    sc = started(machine, ctx=clock)
+    for t, leaf in ((0.9, "root.a"), (1.1, "root.b"), (1.5, "root.b"), (1.7, "root.c")):
+        clock.time = t
+        sc.run()
+        sc.run()
+        assert sc.active_leaf == leaf, t
