@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 from typing import Any
 
 from etasl.dashboard import rerun_target
 from etasl.network.arguments import add_network_arguments, network_from_args
 
-from .client import EtaslClient
+from .client import ClientError, EtaslClient
 
 
 def _client(args: argparse.Namespace) -> EtaslClient:
@@ -27,12 +28,26 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
         value = getattr(args, name)
         if value is not None:
             settings[name] = value
+    if args.estimator_start:
+        if not args.estimator:
+            raise ClientError("--estimator-start needs --estimator NAME")
+        settings["estimator"] = {"name": args.estimator, **calibrated_start(args.estimator_start)}
     if args.no_start:
         settings["autostart"] = False
     if args.driver_state_key or args.driver_command_key:
         settings["driver"] = {"kind": "zenoh", "state_key": args.driver_state_key,
                               "command_key": args.driver_command_key, "command": args.driver_command}
     return settings
+
+
+def calibrated_start(path: str) -> dict[str, Any]:
+    """The initial value and covariance of an online estimator from an `etasl calibrate` result.json."""
+    try:
+        result = json.loads(Path(path).read_text())
+        return {"initial_value": dict(result["estimates"]), "initial_cov": result["covariance"]}
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ClientError(f"--estimator-start {path}: not a calibration result (estimates, covariance): {error}") \
+            from None
 
 
 def run_upload(args: argparse.Namespace) -> int:
@@ -135,6 +150,8 @@ def add_client_commands(commands: argparse._SubParsersAction) -> None:
     up.add_argument("--robot", help="the robot for dashboards: a robot name or an uploaded .urdf")
     up.add_argument("--fsm", help="the uploaded statechart file to attach")
     up.add_argument("--estimator", help="an Estimator{} of the spec to run online (samples on measure/<name>)")
+    up.add_argument("--estimator-start", metavar="RESULT.json",
+                    help="start the online estimator from an `etasl calibrate` result (estimates, covariance)")
     up.add_argument("--event-postfix", help="events are sent as name@POSTFIX")
     up.add_argument("--backend", choices=("daqp", "piqp"), help="QP backend")
     up.add_argument("--regularization", type=float, help="the regularization mu")

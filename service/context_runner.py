@@ -30,7 +30,7 @@ from etasl.groups import ROOT
 from .diagnostics import Diagnostics
 from .drivers import TIMEOUT_EVENT, Driver, SimulatedDriver
 from .protocol import ControlCommand, InputValue, SpecFile
-from .settings import ContextSettings
+from .settings import ContextSettings, EstimatorSettings
 from .specs import build_context
 from .stats import DeadlineStats
 from .statechart import attach_statechart, find_statechart
@@ -301,7 +301,8 @@ class ContextRuntime:
         return {"estimator": self.estimation.spec.name, "values": dict(zip(names, e.mean.tolist())),
                 "std": dict(zip(names, e.std.tolist())), "updates": len(self.estimation.updates),
                 "last_update": None if last is None else {"time": last.time, "measured": list(last.measured),
-                                                          "nis": last.nis, "dof": last.dof},
+                                                          "nis": last.nis, "dof": last.dof,
+                                                          "consistent": _consistent(last.nis, last.dof)},
                 "error": self.estimation_error}
 
     def status_message(self) -> dict[str, Any]:
@@ -314,14 +315,26 @@ class ContextRuntime:
                 "estimates": self._estimates() if self.estimation is not None else None}
 
 
-def _online_estimation(controller: TaskController, name: str | None):
-    """The online estimator of ``settings.estimator`` (a name the spec declares), or None."""
-    if name is None:
+def _online_estimation(controller: TaskController, settings: EstimatorSettings | None):
+    """The online estimator of ``settings.estimator`` (an Estimator{} of the spec, with its run-time
+    initial value and covariances), or None."""
+    if settings is None:
         return None
     from etasl.estimators.online import OnlineEstimation
     from etasl.estimators.spec import get_estimator
 
-    return OnlineEstimation(controller, get_estimator(controller.ctx, name))
+    spec = get_estimator(controller.ctx, settings.name).at_run_time(settings.initial_value, settings.initial_cov,
+                                                                     settings.meas_cov)
+    return OnlineEstimation(controller, spec)
+
+
+def _consistent(nis: float, dof: int, probability: float = 0.99) -> bool | None:
+    """Whether an update's NIS lies below the chi-square bound of its degrees of freedom (None: dof 0)."""
+    if dof <= 0:
+        return None
+    from scipy.stats import chi2
+
+    return bool(nis <= chi2.ppf(probability, dof))
 
 
 def _plain(value: Any) -> Any:

@@ -91,13 +91,41 @@ class DriverSettings:
 
 
 @dataclass(frozen=True)
+class EstimatorSettings:
+    """The online estimator of a context: an Estimator{} the spec declares (``name``) and, optionally,
+    the run-time level of the estimator language's override order: ``initial_value`` (name -> value,
+    or a list in uncertaintyVar order), ``initial_cov`` (as in Estimator{}), ``meas_cov`` (measurement
+    name -> covariance), e.g. the estimates and covariance of an offline calibration. The estimator's
+    own checks judge the values when the context is built."""
+
+    name: str
+    initial_value: dict[str, float] | list[float] | None = None
+    initial_cov: Any = None
+    meas_cov: dict[str, Any] | None = None
+
+    @classmethod
+    def from_json(cls, data: Any, where: str = "settings.estimator") -> "EstimatorSettings | None":
+        if data is None:
+            return None
+        if isinstance(data, str):
+            data = {"name": data}
+        d = _check_fields(data, cls, where)
+        value, meas_cov = d.get("initial_value"), d.get("meas_cov")
+        if value is not None and not isinstance(value, (dict, list)):
+            raise ProtocolError(f"{where}.initial_value: expected an object name: value or a list of values")
+        if meas_cov is not None and not isinstance(meas_cov, dict):
+            raise ProtocolError(f"{where}.meas_cov: expected an object measurement name: covariance")
+        return cls(_text(d.get("name"), f"{where}.name", allow_none=False), value, d.get("initial_cov"), meas_cov)
+
+
+@dataclass(frozen=True)
 class ContextSettings:
     """rate (Hz, up to 1 kHz), decimation (a state sample every n ticks), autostart, driver, robot
     (a robot name of example-robot-data or an uploaded ``.urdf`` file, for dashboards), fsm (an
     uploaded statechart file), event_postfix (events are sent as ``name@postfix``), backend,
     regularization, native (generated C code for the QP data, built in the background; default on),
     diagnostics (constraint errors and monitor values in the state), estimator (an estimator the spec
-    declares, run online beside the task), params (for Lua)."""
+    declares, run online beside the task: EstimatorSettings), params (for Lua)."""
 
     rate: float = 100.0
     decimation: int = 10
@@ -110,7 +138,7 @@ class ContextSettings:
     regularization: float | None = None
     native: bool = True
     diagnostics: bool = True
-    estimator: str | None = None
+    estimator: EstimatorSettings | None = None
     params: dict[str, float | str] = field(default_factory=dict)
 
     @property
@@ -134,7 +162,9 @@ class ContextSettings:
                 changes[name] = d[name]
         if "driver" in d:
             changes["driver"] = DriverSettings.from_json(d["driver"], f"{where}.driver")
-        for name in ("robot", "fsm", "event_postfix", "estimator"):
+        if "estimator" in d:
+            changes["estimator"] = EstimatorSettings.from_json(d["estimator"], f"{where}.estimator")
+        for name in ("robot", "fsm", "event_postfix"):
             if name in d:
                 changes[name] = _text(d[name], f"{where}.{name}")
         if "backend" in d:

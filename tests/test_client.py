@@ -119,8 +119,25 @@ def test_upload_with_an_online_estimator_and_its_status_line(served, capsys):
             time.sleep(0.02)
         wait_for(lambda: client.status("belt")["estimates"]["updates"] >= 5)
         status = client.status("belt")
-    assert status["settings"]["estimator"] == "conveyor"
+    assert status["settings"]["estimator"]["name"] == "conveyor"
     capsys.readouterr()
     assert main(["status", "belt", *connection(served)]) == 0
     line = next(s for s in capsys.readouterr().out.splitlines() if "estimator conveyor:" in s)
     assert "object_pos=" in line and "belt_speed=" in line and "update(s)" in line
+
+
+def test_an_online_estimator_starts_from_a_calibration_result(served, tmp_path, capsys):
+    conveyor = Path(__file__).resolve().parent.parent / "examples" / "estimators" / "conveyor.lua"
+    result = tmp_path / "result.json"
+    result.write_text(json.dumps({"estimates": {"object_pos": 0.3, "belt_speed": 0.0},
+                                  "covariance": [[1e-6, 0.0], [0.0, 1e-4]]}))
+    assert main(["upload", "belt", str(conveyor), "--estimator", "conveyor", "--estimator-start", str(result),
+                 *connection(served)]) == 0
+    with EtaslClient(served.network) as client:
+        estimates = wait_for(lambda: client.status("belt")["estimates"])
+        assert estimates["values"]["object_pos"] == 0.3 and estimates["std"]["object_pos"] == pytest.approx(1e-3)
+        wait_for(lambda: abs(client.status("belt")["positions"]["x"] - 0.3) < 0.01)  # no measurement needed
+    result.write_text("{}")
+    assert main(["upload", "belt", str(conveyor), "--estimator", "conveyor", "--estimator-start", str(result),
+                 *connection(served)]) == 2
+    assert "not a calibration result" in capsys.readouterr().err

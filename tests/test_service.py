@@ -440,6 +440,10 @@ def test_an_online_estimator_runs_beside_the_task_and_bad_samples_are_logged(cli
     client.subscribe_log("belt", logs.append)
     with pytest.raises(ClientError, match="no estimator 'nope'; declared: conveyor"):
         client.upload("belt", [conveyor], settings={"estimator": "nope"})
+    with pytest.raises(ClientError, match="run-time initial value: 'speed' is not an uncertainty variable"):
+        client.upload("belt", [conveyor], settings={"estimator": {"name": "conveyor", "initial_value": {"speed": 1}}})
+    with pytest.raises(ClientError, match="settings.estimator: unknown field 'initial'"):
+        client.upload("belt", [conveyor], settings={"estimator": {"name": "conveyor", "initial": 1}})
     client.upload("belt", [conveyor], settings={"estimator": "conveyor", "decimation": 2})
     wait_for(lambda: states)
     assert states[-1]["estimates"]["values"] == {"object_pos": 0.0, "belt_speed": 0.0}
@@ -451,6 +455,7 @@ def test_an_online_estimator_runs_beside_the_task_and_bad_samples_are_logged(cli
     assert abs(estimates["values"]["object_pos"] - 0.3) < 0.005 and estimates["std"]["object_pos"] < 0.005
     assert abs(states[-1]["positions"]["x"] - 0.3) <= 0.005
     assert estimates["updates"] >= 10 and estimates["last_update"]["measured"] == ["camera"]
+    assert estimates["last_update"]["dof"] == 1 and isinstance(estimates["last_update"]["consistent"], bool)
     assert find_value(states[-1], "object_pos") == estimates["values"]["object_pos"]  # etasl watch --values
     client.measure("belt", "camera", [1.0, 2.0])
     client.measure("belt", "nope", 1.0)

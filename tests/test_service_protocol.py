@@ -166,3 +166,15 @@ def test_a_frame_input_as_position_and_quaternion_with_its_twist_reaches_the_con
     runtime.set_input("target", matrix)
     runtime.tick(0.01)
     assert runtime.state_message()["outputs"]["p"] == pytest.approx([4, 5, 6])
+
+
+def test_estimator_settings_take_a_name_or_run_time_values_and_round_trip():
+    short = ContextSettings.from_json({"estimator": "conveyor"})
+    assert short.estimator.name == "conveyor" and short.estimator.initial_value is None
+    full = ContextSettings.from_json({"estimator": {"name": "c", "initial_value": {"a": 1.0}, "initial_cov": [[2.0]],
+                                                    "meas_cov": {"m": 0.1}}})
+    assert ContextSettings.from_json(full.to_json()) == full  # as stored and restored
+    with pytest.raises(ProtocolError, match="settings.estimator.initial_value: expected an object"):
+        ContextSettings.from_json({"estimator": {"name": "c", "initial_value": 1.0}})
+    with pytest.raises(ProtocolError, match="settings.estimator.name = None"):
+        ContextSettings.from_json({"estimator": {"initial_cov": 1.0}})
