@@ -21,44 +21,19 @@ def _simulate(args: argparse.Namespace) -> int:
     ctx = load_spec_files(args.spec, parse_settings(args.set), lua_options=_lua_options(args))
     settings = ControllerSettings(backend=args.backend, regularization=args.regularization, native=args.native)
     show_progress = sys.stderr.isatty() and args.duration / args.dt > 2000
-    statechart = _statechart(args, ctx)
+    coordination = args.coordination(args, ctx) if args.coordination else None  # e.g. etasl.fsm's --fsm
     trace = simulate(ctx, args.duration, args.dt, settings, progress=print_progress if show_progress else None,
-                     coordination=_coordination(statechart))
+                     coordination=coordination.coordinate if coordination else None)
     if args.out:
         trace.write_csv(args.out)
     fired = [e for e in trace.events if e]
     print(f"simulated {len(trace.rows)} ticks of {args.dt} s ({trace.rows[-1][0] if trace.rows else 0:.3f} s); "
           f"{len(fired)} tick(s) with events" + (f"; trace in {args.out}" if args.out else "")
-          + _statechart_summary(statechart))
+          + (f"; {coordination.summary()}" if coordination else ""))
     if trace.error:
         print(f"error: {trace.error}", file=sys.stderr)
         return 1
     return 0
-
-
-def _statechart(args: argparse.Namespace, ctx):
-    """The statechart of ``--fsm`` (etasl.fsm), or None."""
-    if not args.fsm:
-        return None
-    from .fsm.commands import prepare_statechart
-
-    return prepare_statechart(args.fsm, ctx)
-
-
-def _coordination(statechart):
-    if statechart is None:
-        return None
-    from .fsm.coordinator import Coordinator
-
-    return lambda controller: Coordinator(controller, statechart)
-
-
-def _statechart_summary(statechart) -> str:
-    if statechart is None:
-        return ""
-    from .fsm.commands import summary
-
-    return "; " + summary(statechart)
 
 
 def _lua_options(args: argparse.Namespace):
@@ -85,15 +60,13 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--regularization", type=float, default=None,
                      help="the regularization mu (default: the spec's solver property, else 1e-4)")
     sim.add_argument("--native", action="store_true", help="build generated C code in the background")
-    sim.add_argument("--fsm", help="a statechart (rFSM .lua or Python .py) coordinating the spec's groups; "
-                     "the trace gains the column fsm_state")
     sim.add_argument("--allow-require", action="store_true",
                      help="let Lua specs require .lua files that are beside them")
     sim.add_argument("--lua-max-memory", type=float, default=None, metavar="MIB",
                      help="memory cap of a Lua spec in MiB (default 64)")
     sim.add_argument("--lua-max-instructions", type=int, default=None, metavar="N",
                      help="instruction cap of a Lua spec (default 50,000,000)")
-    sim.set_defaults(run=_simulate)
+    sim.set_defaults(run=_simulate, coordination=None)  # packages may add coordination (etasl.fsm: --fsm)
     from .pbd.commands import add_pbd_commands
 
     add_pbd_commands(commands)

@@ -1,9 +1,13 @@
-"""The statechart parts of the ``etasl`` command: ``simulate ... --fsm FILE`` and ``fsm draw FILE``."""
+"""The statechart parts of the ``etasl`` command: ``simulate ... --fsm FILE`` and ``fsm draw FILE``.
+
+``simulate`` belongs to the core; this package adds its ``--fsm`` option and the coordination that
+the option asks for, so the core's command line names no statechart code."""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from .engine import Statechart
@@ -19,6 +23,25 @@ def prepare_statechart(path: str, ctx) -> Statechart:
     for warning in statechart_warnings(machine, ctx):
         print(f"warning: {path}: {warning}", file=sys.stderr)
     return Statechart(machine)
+
+
+@dataclass(frozen=True)
+class StatechartRun:
+    """``simulate --fsm``: the statechart that coordinates a run, and what the command reports of it."""
+
+    statechart: Statechart
+
+    def coordinate(self, controller):
+        from .coordinator import Coordinator
+
+        return Coordinator(controller, self.statechart)
+
+    def summary(self) -> str:
+        return summary(self.statechart)
+
+
+def coordination_from_args(args: argparse.Namespace, ctx) -> StatechartRun | None:
+    return StatechartRun(prepare_statechart(args.fsm, ctx)) if args.fsm else None
 
 
 def summary(statechart: Statechart) -> str:
@@ -40,7 +63,12 @@ def _draw(args: argparse.Namespace) -> int:
 
 
 def add_fsm_commands(commands) -> None:
-    """Adds ``fsm draw`` to the ``etasl`` command's subcommands."""
+    """Adds ``fsm draw`` to the ``etasl`` command's subcommands and ``--fsm`` to ``simulate``."""
+    simulate = commands.choices.get("simulate")
+    if simulate is not None:
+        simulate.add_argument("--fsm", help="a statechart (rFSM .lua or Python .py) coordinating the spec's groups; "
+                              "the trace gains the column fsm_state")
+        simulate.set_defaults(coordination=coordination_from_args)
     fsm = commands.add_parser("fsm", help="statecharts (rFSM .lua or Python .py files)")
     sub = fsm.add_subparsers(dest="fsm_command", required=True)
     draw = sub.add_parser("draw", help="write a statechart as Graphviz dot and Mermaid text (and PNG with Graphviz)")

@@ -1,7 +1,7 @@
 """The dependency direction of the packages (see the README, "Layout"): clients -> core;
 service -> core, fsm, estimators; estimators -> core; fsm -> core; nothing imports clients or service.
-The core's command line loads the other packages' subcommands through entry points, and its
-``simulate --fsm`` option imports etasl.fsm when it is used."""
+The core's command line loads the other packages' subcommands (and etasl.fsm's ``simulate --fsm``)
+through entry points."""
 
 import ast
 from pathlib import Path
@@ -13,7 +13,6 @@ OUTSIDE_CORE = ("fsm", "estimators", "service", "clients")
 FOLDERS = {"etasl": "core", "fsm": "fsm", "estimators": "estimators", "service": "service", "clients": "clients"}
 ALLOWED = {"core": {"core"}, "fsm": {"core", "fsm"}, "estimators": {"core", "estimators"},
            "service": {"core", "fsm", "estimators", "service"}, "clients": {"core", "clients"}}
-LAZY_EXCEPTIONS = {("etasl/cli.py", "fsm")}  # simulate --fsm
 
 
 def package_of(module: str) -> str | None:
@@ -23,12 +22,11 @@ def package_of(module: str) -> str | None:
     return parts[1] if len(parts) > 1 and parts[1] in OUTSIDE_CORE else "core"
 
 
-def imported_packages(path: Path, folder: str) -> set[str]:
-    """The etasl packages a file imports (relative imports resolved against its package)."""
-    package = ["etasl"] if folder == "etasl" else ["etasl", folder]
-    package += list(path.relative_to(ROOT / folder).parent.parts)
+def imported_packages(source: str, package: list[str]) -> set[str]:
+    """The etasl packages a module of ``package`` (e.g. ["etasl", "solver"]) imports, relative imports
+    resolved, imports inside functions included."""
     found = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
             names = [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -40,20 +38,21 @@ def imported_packages(path: Path, folder: str) -> set[str]:
     return found
 
 
+def package_of_file(path: Path, folder: str) -> list[str]:
+    return (["etasl"] if folder == "etasl" else ["etasl", folder]) + list(path.relative_to(ROOT / folder).parent.parts)
+
+
 @pytest.mark.parametrize("folder", sorted(FOLDERS))
 def test_imports_follow_the_dependency_direction(folder):
-    owner = FOLDERS[folder]
     wrong = []
     for path in sorted((ROOT / folder).rglob("*.py")):
-        name = str(path.relative_to(ROOT))
-        for package in imported_packages(path, folder) - ALLOWED[owner]:
-            if (name, package) not in LAZY_EXCEPTIONS:
-                wrong.append(f"{name} imports etasl.{package}")
+        imported = imported_packages(path.read_text(), package_of_file(path, folder))
+        wrong += [f"{path.relative_to(ROOT)} imports etasl.{p}" for p in imported - ALLOWED[FOLDERS[folder]]]
     assert not wrong, "; ".join(wrong)
 
 
-def test_the_checker_resolves_absolute_and_relative_imports():
-    assert imported_packages(ROOT / "clients" / "client.py", "clients") == {"core"}
-    assert "fsm" in imported_packages(ROOT / "etasl" / "cli.py", "etasl")
-    assert {"core", "estimators", "fsm"} <= imported_packages(ROOT / "service" / "context_runner.py", "service") | \
-        imported_packages(ROOT / "service" / "statechart.py", "service")
+def test_the_checker_sees_absolute_relative_and_late_imports():
+    source = "from ..fsm import engine\nimport etasl.service.keys\ndef f():\n    from .x import y\n"
+    assert imported_packages(source, ["etasl", "solver"]) == {"fsm", "service", "core"}  # ..fsm: etasl.fsm
+    assert imported_packages("from .. import errors\n", ["etasl", "clients"]) == {"core"}
+    assert imported_packages("def f():\n    from etasl.clients import cli\n", ["etasl"]) == {"clients"}
