@@ -11,6 +11,7 @@ from etasl.dashboard import rerun_target
 from etasl.network.arguments import add_network_arguments, network_from_args
 
 from .client import ClientError, EtaslClient
+from .watch import format_value
 
 
 def _client(args: argparse.Namespace) -> EtaslClient:
@@ -28,10 +29,12 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
         value = getattr(args, name)
         if value is not None:
             settings[name] = value
+    if args.estimator == "none":
+        settings["estimator"] = None
     if args.estimator_start:
-        if not args.estimator:
+        if args.estimator in (None, "none"):
             raise ClientError("--estimator-start needs --estimator NAME")
-        settings["estimator"] = {"name": args.estimator, **calibrated_start(args.estimator_start)}
+        settings["estimator"] = {"name": args.estimator, **calibrated_start(args.estimator_start, args.estimator)}
     if args.no_start:
         settings["autostart"] = False
     if args.driver_state_key or args.driver_command_key:
@@ -40,14 +43,18 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
     return settings
 
 
-def calibrated_start(path: str) -> dict[str, Any]:
+def calibrated_start(path: str, estimator: str) -> dict[str, Any]:
     """The initial value and covariance of an online estimator from an `etasl calibrate` result.json."""
     try:
         result = json.loads(Path(path).read_text())
-        return {"initial_value": dict(result["estimates"]), "initial_cov": result["covariance"]}
+        start = {"initial_value": dict(result["estimates"]), "initial_cov": result["covariance"],
+                 "initial_cov_names": list(result["names"])}
     except (OSError, ValueError, KeyError, TypeError) as error:
-        raise ClientError(f"--estimator-start {path}: not a calibration result (estimates, covariance): {error}") \
-            from None
+        raise ClientError(f"--estimator-start {path}: not a calibration result (estimates, covariance, names): "
+                          f"{error}") from None
+    if result.get("estimator") not in (None, "", estimator):
+        raise ClientError(f"--estimator-start {path}: the result of estimator {result['estimator']!r}, not {estimator!r}")
+    return start
 
 
 def run_upload(args: argparse.Namespace) -> int:
@@ -117,7 +124,8 @@ def describe_status(name: str, s: dict[str, Any]) -> str:
         lines.append(f"  statechart {fsm['file']}: {fsm.get('state')}")
     estimates = s.get("estimates")
     if estimates:
-        values = " ".join(f"{n}={v:.4g}±{estimates['std'][n]:.2g}" for n, v in estimates["values"].items())
+        values = " ".join(f"{n}={format_value(v)}±{format_value(estimates['std'].get(n))}"
+                          for n, v in estimates["values"].items())
         lines.append(f"  estimator {estimates['estimator']}: {values}; {estimates['updates']} update(s)")
     if s.get("error"):
         lines.append(f"  error: {s['error']}")
@@ -144,12 +152,14 @@ def add_client_commands(commands: argparse._SubParsersAction) -> None:
     up = commands.add_parser("upload", help="upload a spec to a running service (creates or replaces a context)")
     up.add_argument("context", help="the context's name")
     up.add_argument("files", nargs="+", help="task files (.lua, .json, or a local .py sent as a spec document), "
-                                             "statecharts (*.fsm.lua), robot descriptions (.urdf)")
+                                             "statecharts (*.fsm.lua), robot descriptions (.urdf), "
+                                             "trajectory models (*.pbd.json)")
     up.add_argument("--rate", type=float, help="ticks per second (default 100, at most 1000)")
     up.add_argument("--decimation", type=int, help="a state sample every N ticks (default 10)")
     up.add_argument("--robot", help="the robot for dashboards: a robot name or an uploaded .urdf")
     up.add_argument("--fsm", help="the uploaded statechart file to attach")
-    up.add_argument("--estimator", help="an Estimator{} of the spec to run online (samples on measure/<name>)")
+    up.add_argument("--estimator", help="an Estimator{} of the spec to run online (samples on measure/<name>); "
+                                        "none: no estimator")
     up.add_argument("--estimator-start", metavar="RESULT.json",
                     help="start the online estimator from an `etasl calibrate` result (estimates, covariance)")
     up.add_argument("--event-postfix", help="events are sent as name@POSTFIX")

@@ -9,7 +9,7 @@
 The back-ends are imported on first use, so declaring an estimator (also from Lua) needs no GTSAM.
 """
 
-from .errors import DataError, EstimatorSpecError, SimulationError
+from .errors import DataError, EstimatorSpecError, SimulationError, UpdateRejected
 from .spec import (
     CONSTRAINT,
     MEASUREMENT,
@@ -32,7 +32,7 @@ _LAZY = {
 
 __all__ = [
     "CONSTRAINT", "MEASUREMENT", "DataError", "Estimator", "EstimatorSpec", "EstimatorSpecError", "Meas",
-    "Measurement", "SimulationError", "estimators_of", "get_estimator", *_LAZY,
+    "Measurement", "SimulationError", "UpdateRejected", "estimators_of", "get_estimator", *_LAZY,
 ]
 
 

@@ -20,3 +20,8 @@ class DataError(SpecError):
 
 class SimulationError(SpecError):
     """Measurements cannot be simulated (e.g. the constraints cannot be satisfied at a row)."""
+
+
+class UpdateRejected(SpecError):
+    """An online measurement update was refused (a non-finite result, or an outlier beyond the gate);
+    the estimator keeps its prediction."""

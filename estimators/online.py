@@ -23,6 +23,7 @@ publishes each uncertainty variable's value and time derivative f(u, q, t) with
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
@@ -35,7 +36,7 @@ from etasl.sim import SimulatedRobot
 
 from .batch import FEATURE_PRIOR_SCALE, model_of
 from .data import MeasurementData
-from .errors import EstimatorSpecError
+from .errors import EstimatorSpecError, UpdateRejected
 from .features import solve_features
 from .model import CompiledModel
 from .spec import EstimatorSpec
@@ -51,12 +52,29 @@ class UpdateResult:
     dof: int
     iterations: int
 
+    @property
+    def consistent(self) -> bool | None:
+        """The NIS below the chi-square bound at 99 % of its degrees of freedom (None: no degree of freedom)."""
+        return None if self.dof <= 0 else self.nis <= chi2_bound(0.99, self.dof)
+
+
+@functools.lru_cache(maxsize=256)
+def chi2_bound(probability: float, dof: int) -> float:
+    from scipy.stats import chi2
+
+    return float(chi2.ppf(probability, dof))
+
 
 class RecursiveEstimator:
     """An iterated EKF over the uncertainty variables of an estimator spec."""
 
-    def __init__(self, spec: EstimatorSpec, max_iterations: int = 10, tolerance: float = 1e-10):
+    def __init__(self, spec: EstimatorSpec, max_iterations: int = 10, tolerance: float = 1e-10,
+                 gate: float | None = None):
         self.spec = spec
+        # refuse an update whose NIS exceeds gate^2 per degree of freedom (its innovation is more than
+        # about ``gate`` standard deviations off): a sanity bound for wild samples, far beyond what a
+        # consistency test would refuse, since a filter that refuses moderate outliers can lock itself out
+        self.gate = gate
         self.model: CompiledModel = model_of(spec)
         self.mean = spec.initial_value.astype(float).copy()
         self.cov = spec.initial_cov.astype(float).copy()
@@ -97,6 +115,10 @@ class RecursiveEstimator:
 
     def update(self, q: np.ndarray, t: float, measured: Mapping[str, Any]) -> UpdateResult:
         """The iterated update with the given measurements (name -> value) and all constraints."""
+        with np.errstate(over="ignore", invalid="ignore"):  # a wild sample overflows: _check refuses it
+            return self._update(q, t, measured)
+
+    def _update(self, q: np.ndarray, t: float, measured: Mapping[str, Any]) -> UpdateResult:
         model = self.model
         z, present = self._stack(measured)
         q = np.asarray(q, dtype=float).reshape(1, model.n_q)
@@ -127,12 +149,23 @@ class RecursiveEstimator:
         r_factor = np.linalg.qr(a, mode="r")
         inverse = np.linalg.inv(r_factor)
         full_cov = inverse @ inverse.T
-        self.mean, self.features = u, w
-        self.cov = 0.5 * (full_cov[: u.size, : u.size] + full_cov[: u.size, : u.size].T)
-        self.time = t
+        cov = 0.5 * (full_cov[: u.size, : u.size] + full_cov[: u.size, : u.size].T)
         nis = float(cost - np.sum(((w - hint) / self.sigma_w) ** 2))
         rank = np.linalg.matrix_rank(a[u.size: u.size + model.m, u.size:]) if model.n_w else 0
-        return UpdateResult(t, tuple(measured), nis, int(present.sum()) - int(rank), iterations)
+        result = UpdateResult(t, tuple(measured), nis, int(present.sum()) - int(rank), iterations)
+        self._check(result, u, cov)
+        self.mean, self.features, self.cov, self.time = u, w, cov, t
+        return result
+
+    def _check(self, result: UpdateResult, mean: np.ndarray, cov: np.ndarray) -> None:
+        """Refuses a non-finite update, and with a gate an outlier (the state stays the prediction)."""
+        names = ", ".join(result.measured) or "the constraints"
+        where = f"estimator '{self.spec.name}' at t = {result.time:.4f} s ({names})"
+        if not (math.isfinite(result.nis) and np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))):
+            raise UpdateRejected(f"{where}: the update is not finite; it is refused")
+        if self.gate is not None and result.dof > 0 and result.nis > self.gate ** 2 * result.dof:
+            raise UpdateRejected(f"{where}: NIS {result.nis:.4g} beyond {self.gate:g}^2 x {result.dof} degree(s) "
+                                 "of freedom; refused as an outlier")
 
     def _start_features(self, u, q, t, z, present) -> np.ndarray:
         """The features that fit this sample time's rows at the predicted u (from the last ones)."""
@@ -246,15 +279,18 @@ class OnlineEstimation:
     """
 
     def __init__(self, controller: TaskController, spec: EstimatorSpec, inputs: Mapping[str, str] | None = None,
-                 publish_rate: bool = True):
+                 publish_rate: bool = True, gate: float | None = None, history: bool = True):
         if spec.context is not controller.ctx:
             raise EstimatorSpecError(f"estimator '{spec.name}' belongs to another context than the controller's task")
         self.controller, self.spec = controller, spec
-        self.estimator = RecursiveEstimator(spec)
+        self.estimator = RecursiveEstimator(spec, gate=gate)
         self.publish_rate = publish_rate
         self.inputs = dict(inputs or {})
         self._channels = {name: self._channel_indices(name, channel) for name, channel in self.inputs.items()}
+        self.history = history  # keep every UpdateResult in ``updates`` (a long-running service keeps none)
         self.updates: list[UpdateResult] = []
+        self.last_update: UpdateResult | None = None
+        self.update_count = 0
         self.publish()
 
     def _channel_indices(self, name: str, channel_name: str) -> np.ndarray:
@@ -274,15 +310,21 @@ class OnlineEstimation:
         return np.array([self.controller.value_of(n) for n in self.spec.robot])
 
     def step(self, measurements: Mapping[str, Any] | None = None) -> UpdateResult | None:
-        """Predict to the controller's time, update with the bound inputs and ``measurements``, publish."""
+        """Predict to the controller's time, update with the bound inputs and ``measurements``, publish.
+
+        A refused update (:class:`UpdateRejected`) is raised after the prediction is published."""
         t, q = self.controller.time, self.robot_values()
         self.estimator.predict(t, q)
         gathered = {name: self.controller.z[index] for name, index in self._channels.items()}
         gathered.update(measurements or {})
-        result = self.estimator.update(q, t, gathered) if gathered else None
+        try:
+            result = self.estimator.update(q, t, gathered) if gathered else None
+        finally:
+            self.publish()
         if result is not None:
-            self.updates.append(result)
-        self.publish()
+            self.last_update, self.update_count = result, self.update_count + 1
+            if self.history:
+                self.updates.append(result)
         return result
 
     def publish(self) -> None:

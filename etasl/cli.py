@@ -72,7 +72,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_pbd_commands(commands)
     order = {name: i for i, name in enumerate(COMMAND_ORDER)}
     for entry in sorted(metadata.entry_points(group=COMMANDS_GROUP), key=lambda e: order.get(e.name, len(order))):
-        entry.load()(commands)
+        try:
+            entry.load()(commands)
+        except Exception as error:  # one broken package must not take the other commands with it
+            print(f"etasl: the commands of {entry.value} are not available: {type(error).__name__}: {error}",
+                  file=sys.stderr)
     return parser
 
 

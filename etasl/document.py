@@ -54,6 +54,7 @@ import dataclasses
 import functools
 import json
 import math
+import warnings
 from importlib import metadata
 from typing import Any, Callable, Iterator
 
@@ -121,9 +122,16 @@ SECTIONS_GROUP = "etasl.document_sections"
 
 @functools.cache
 def document_sections() -> dict[str, DocumentSection]:
-    """The registered sections by name, in name order (a canonical document lists them so)."""
-    entries = sorted(metadata.entry_points(group=SECTIONS_GROUP), key=lambda e: e.name)
-    return {entry.name: entry.load() for entry in entries}
+    """The registered sections by name, in name order (a canonical document lists them so). A section
+    whose package fails to import is left out with a warning: documents without it still work."""
+    sections = {}
+    for entry in sorted(metadata.entry_points(group=SECTIONS_GROUP), key=lambda e: e.name):
+        try:
+            sections[entry.name] = entry.load()
+        except Exception as error:
+            warnings.warn(f"spec documents: the section {entry.name!r} ({entry.value}) is not available: "
+                          f"{type(error).__name__}: {error}", RuntimeWarning, stacklevel=2)
+    return sections
 
 
 # ================================================================================================

@@ -7,7 +7,9 @@ source state is entered and when it is left, so each visit of the state waits af
 extension clears it only on exit and also counts events that arrive while the state is inactive;
 here only the events the state sees count, as its documentation describes.) The transition is tried
 in the step that brings the last missing event; ``e_done`` inside ``await(...)`` is the completion
-of the source, as elsewhere.
+of the source, as elsewhere. With other events beside ``await(...)`` (``{"e_x", "await(a, b)"}``)
+any of them triggers the attempt, but a and b must both have come; several ``await(...)`` of one
+transition wait for all of their events together.
 """
 
 from __future__ import annotations
@@ -16,13 +18,15 @@ import re
 
 from .errors import FsmModelError
 
-_AWAIT = re.compile(r"await\((.*)\)")
+_AWAIT = re.compile(r"\s*await\s*\((.*)\)\s*")
 
 
 def parse_await(event: str) -> tuple[str, ...] | None:
     """The events of an ``await(...)`` event name, or None for any other event."""
-    match = _AWAIT.fullmatch(event.strip())
+    match = _AWAIT.fullmatch(event)
     if match is None:
+        if event.strip().startswith("await"):
+            raise FsmModelError(f"event {event!r}: an await event is written await(e1, e2, ...)")
         return None
     names = tuple(part.strip().strip("'\"").strip() for part in match.group(1).split(","))
     if not all(names):

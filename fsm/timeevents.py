@@ -8,7 +8,8 @@ As in rFSM's time-event extension:
 * The timer starts when the source state is entered (before its entry hook runs).
 * After every step, the timers of the active states (from the active leaf up to the root) are checked;
   an expired timer (``now > entered + seconds``, or ``now > time``) raises its event once per visit
-  of the state, into the queue; the event is consumed by the next step.
+  of the state, into the queue; the event is consumed by the next step. A state entered after the
+  time of its ``e_at`` raises it at once.
 * The clock is the statechart's clock: the controller's time when the statechart is coupled to a
   controller (seconds; rFSM's ``e_at`` takes the absolute time of its own clock hook). Time events
   only fire while the statechart is stepped.

@@ -36,6 +36,9 @@ from .stats import DeadlineStats
 from .statechart import attach_statechart, find_statechart
 
 PUBLISHED_ACTIONS = ("event", "exit")
+#: An online update whose innovation is more than this many standard deviations off (NIS above its
+#: square per degree of freedom) is refused: one wild sample from the network must not move the task.
+OUTLIER_GATE = 100.0
 PRECOMPILE_SECONDS = 10.0
 
 
@@ -62,7 +65,8 @@ class PublishedEvent:
 
 
 class ContextRuntime:
-    """A built context, ready to tick; not thread-safe: the loop thread is its only user."""
+    """A built context, ready to tick; not thread-safe: the loop thread is its only user, but for
+    ``status_message``, which reads plain attributes and the ``estimates`` snapshot (replaced whole)."""
 
     def __init__(self, request: BuildRequest):
         self.name = request.name
@@ -82,7 +86,8 @@ class ContextRuntime:
             self._attach(request.settings.fsm, resume)
         self.estimation = _online_estimation(self.controller, request.settings.estimator)
         self._measured: dict[str, tuple[float, ...]] = {}  # samples for the next tick's estimator update
-        self.estimation_error = ""
+        self._estimation_errors = (0, "")  # refused updates: how many, the last message
+        self.estimates: dict[str, Any] | None = self._estimates() if self.estimation else None
         self.controller.initialize()
         self.diagnostics = Diagnostics(self.controller)
         self.precompiled = self._precompile(PRECOMPILE_SECONDS)
@@ -157,6 +162,7 @@ class ContextRuntime:
 
     def halt(self) -> None:
         self.running = False
+        self._measured.clear()  # a sample is for the tick after it arrived, not for a later start
         if self.driver is not None:
             self.driver.halt()
 
@@ -199,17 +205,22 @@ class ContextRuntime:
 
     def _estimate(self) -> None:
         """Predicts the estimator to the controller's time, updates it with the samples that arrived
-        since the last tick and publishes the estimates into the task (before the tick uses them)."""
+        since the last tick and publishes the estimates into the task (before the tick uses them).
+        A refused update (not finite, an outlier beyond the gate, a failed factorization) costs that
+        update only: the task gets the prediction."""
         measured, self._measured = self._measured, {}
         try:
             self.estimation.step(measured)
-        except (EtaslError, np.linalg.LinAlgError, ValueError) as error:  # a bad sample costs its update only
-            self.estimation_error = f"estimator update at t = {self.controller.time:.4f} s failed: {error}"
+        except (EtaslError, np.linalg.LinAlgError, ValueError) as error:
+            count = self._estimation_errors[0] + 1
+            self._estimation_errors = (count, f"t = {self.controller.time:.4f} s: {error}")
+        self.estimates = self._estimates()  # one assignment: other threads read a consistent snapshot
 
     def _no_robot(self) -> list[PublishedEvent]:
         if self._driver_lost:
             return []
         self._driver_lost = True
+        self._measured.clear()
         self.status = "waiting for the robot"
         self.driver.halt()
         return [PublishedEvent(TIMEOUT_EVENT, self.controller.time, self.tick_count, "driver")]
@@ -290,20 +301,20 @@ class ContextRuntime:
         }
         if self.settings.diagnostics:
             message["constraints"], message["monitors"] = self.diagnostics.values()
-        if self.estimation is not None:
-            message["estimates"] = self._estimates()
+        if self.estimates is not None:
+            message["estimates"] = self.estimates
         return message
 
     def _estimates(self) -> dict[str, Any]:
-        e = self.estimation.estimator
-        names = self.estimation.spec.uncertainty
-        last = self.estimation.updates[-1] if self.estimation.updates else None
+        e, names = self.estimation.estimator, self.estimation.spec.uncertainty
+        last = self.estimation.last_update
+        refused, error = self._estimation_errors
         return {"estimator": self.estimation.spec.name, "values": dict(zip(names, e.mean.tolist())),
-                "std": dict(zip(names, e.std.tolist())), "updates": len(self.estimation.updates),
+                "std": dict(zip(names, e.std.tolist())), "updates": self.estimation.update_count,
                 "last_update": None if last is None else {"time": last.time, "measured": list(last.measured),
                                                           "nis": last.nis, "dof": last.dof,
-                                                          "consistent": _consistent(last.nis, last.dof)},
-                "error": self.estimation_error}
+                                                          "consistent": last.consistent},
+                "refused": refused, "error": error}
 
     def status_message(self) -> dict[str, Any]:
         return {"status": self.status, "error": self.error, "running": self.running, "tick": self.tick_count,
@@ -312,7 +323,7 @@ class ContextRuntime:
                 "driver": self.driver.status() if self.driver else None, "settings": self.settings.to_json(),
                 "robot_joints": self.controller.robot_names, "features": self.controller.feature_names,
                 "inputs": list(self.ctx.inputs), "outputs": list(self.ctx.outputs), "warnings": self.warnings,
-                "estimates": self._estimates() if self.estimation is not None else None}
+                "estimates": self.estimates}
 
 
 def _online_estimation(controller: TaskController, settings: EstimatorSettings | None):
@@ -323,18 +334,24 @@ def _online_estimation(controller: TaskController, settings: EstimatorSettings |
     from etasl.estimators.online import OnlineEstimation
     from etasl.estimators.spec import get_estimator
 
-    spec = get_estimator(controller.ctx, settings.name).at_run_time(settings.initial_value, settings.initial_cov,
-                                                                     settings.meas_cov)
-    return OnlineEstimation(controller, spec)
+    spec = get_estimator(controller.ctx, settings.name)
+    cov = settings.initial_cov
+    if settings.initial_cov_names is not None and cov is not None:
+        cov = _in_order(cov, settings.initial_cov_names, spec.uncertainty, f"estimator {settings.name!r}: initial_cov")
+    spec = spec.at_run_time(settings.initial_value, cov, settings.meas_cov)
+    return OnlineEstimation(controller, spec, gate=OUTLIER_GATE, history=False)
 
 
-def _consistent(nis: float, dof: int, probability: float = 0.99) -> bool | None:
-    """Whether an update's NIS lies below the chi-square bound of its degrees of freedom (None: dof 0)."""
-    if dof <= 0:
-        return None
-    from scipy.stats import chi2
-
-    return bool(nis <= chi2.ppf(probability, dof))
+def _in_order(cov: Any, names: list[str], order: tuple[str, ...], where: str) -> np.ndarray:
+    """A covariance whose rows belong to ``names``, rearranged to ``order`` (the same variables)."""
+    if sorted(names) != sorted(order):
+        raise SpecError(f"{where}: its variables ({', '.join(names)}) are not the estimator's ({', '.join(order)})")
+    try:
+        matrix = np.asarray(cov, dtype=float).reshape(len(names), len(names))
+    except (TypeError, ValueError):
+        raise SpecError(f"{where}: expected a {len(names)} x {len(names)} matrix") from None
+    index = [names.index(n) for n in order]
+    return matrix[np.ix_(index, index)]
 
 
 def _plain(value: Any) -> Any:

@@ -94,13 +94,15 @@ class DriverSettings:
 class EstimatorSettings:
     """The online estimator of a context: an Estimator{} the spec declares (``name``) and, optionally,
     the run-time level of the estimator language's override order: ``initial_value`` (name -> value,
-    or a list in uncertaintyVar order), ``initial_cov`` (as in Estimator{}), ``meas_cov`` (measurement
-    name -> covariance), e.g. the estimates and covariance of an offline calibration. The estimator's
+    or a list in uncertaintyVar order), ``initial_cov`` (as in Estimator{}; its rows in the order of
+    ``initial_cov_names`` when given), ``meas_cov`` (measurement name -> covariance), e.g. the
+    estimates and covariance of an offline calibration. The estimator's
     own checks judge the values when the context is built."""
 
     name: str
     initial_value: dict[str, float] | list[float] | None = None
     initial_cov: Any = None
+    initial_cov_names: list[str] | None = None  # the variables of initial_cov's rows (default: uncertaintyVar order)
     meas_cov: dict[str, Any] | None = None
 
     @classmethod
@@ -110,12 +112,15 @@ class EstimatorSettings:
         if isinstance(data, str):
             data = {"name": data}
         d = _check_fields(data, cls, where)
-        value, meas_cov = d.get("initial_value"), d.get("meas_cov")
+        value, names, meas_cov = d.get("initial_value"), d.get("initial_cov_names"), d.get("meas_cov")
         if value is not None and not isinstance(value, (dict, list)):
             raise ProtocolError(f"{where}.initial_value: expected an object name: value or a list of values")
+        if names is not None and not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+            raise ProtocolError(f"{where}.initial_cov_names: expected a list of variable names")
         if meas_cov is not None and not isinstance(meas_cov, dict):
             raise ProtocolError(f"{where}.meas_cov: expected an object measurement name: covariance")
-        return cls(_text(d.get("name"), f"{where}.name", allow_none=False), value, d.get("initial_cov"), meas_cov)
+        return cls(_text(d.get("name"), f"{where}.name", allow_none=False), value, d.get("initial_cov"), names,
+                   meas_cov)
 
 
 @dataclass(frozen=True)

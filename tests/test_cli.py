@@ -45,3 +45,18 @@ def test_a_bad_spec_is_reported_not_raised(tmp_path, capsys):
 def test_a_missing_spec_file_is_named(tmp_path, capsys):
     assert main(["simulate", str(tmp_path / "nope.py")]) == 2
     assert "nope.py: no such spec file" in capsys.readouterr().err
+
+
+def test_a_broken_command_package_leaves_the_other_commands_working(monkeypatch, capsys):
+    from importlib import metadata
+
+    import etasl.cli as cli
+
+    real = metadata.entry_points
+    broken = metadata.EntryPoint(name="broken", value="etasl_no_such_package:add", group=cli.COMMANDS_GROUP)
+    monkeypatch.setattr(cli.metadata, "entry_points",
+                        lambda group: [*real(group=group), broken] if group == cli.COMMANDS_GROUP else real(group=group))
+    parser = cli.build_parser()
+    assert "the commands of etasl_no_such_package:add are not available" in capsys.readouterr().err
+    assert parser.parse_args(["simulate", "x.py"]).spec == ["x.py"]
+    assert parser.parse_args(["serve"]).run is not None

@@ -129,14 +129,18 @@ def test_upload_with_an_online_estimator_and_its_status_line(served, capsys):
 def test_an_online_estimator_starts_from_a_calibration_result(served, tmp_path, capsys):
     conveyor = Path(__file__).resolve().parent.parent / "examples" / "estimators" / "conveyor.lua"
     result = tmp_path / "result.json"
-    result.write_text(json.dumps({"estimates": {"object_pos": 0.3, "belt_speed": 0.0},
-                                  "covariance": [[1e-6, 0.0], [0.0, 1e-4]]}))
+    result.write_text(json.dumps({"estimator": "conveyor", "names": ["belt_speed", "object_pos"],  # not the spec's order
+                                  "estimates": {"object_pos": 0.3, "belt_speed": 0.0},
+                                  "covariance": [[1e-4, 0.0], [0.0, 1e-6]]}))
     assert main(["upload", "belt", str(conveyor), "--estimator", "conveyor", "--estimator-start", str(result),
                  *connection(served)]) == 0
     with EtaslClient(served.network) as client:
         estimates = wait_for(lambda: client.status("belt")["estimates"])
         assert estimates["values"]["object_pos"] == 0.3 and estimates["std"]["object_pos"] == pytest.approx(1e-3)
         wait_for(lambda: abs(client.status("belt")["positions"]["x"] - 0.3) < 0.01)  # no measurement needed
+        assert estimates["std"]["belt_speed"] == pytest.approx(1e-2)
+        assert main(["upload", "belt", str(conveyor), "--estimator", "none", *connection(served)]) == 0
+        assert client.status("belt")["estimates"] is None
     result.write_text("{}")
     assert main(["upload", "belt", str(conveyor), "--estimator", "conveyor", "--estimator-start", str(result),
                  *connection(served)]) == 2

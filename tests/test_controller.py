@@ -724,3 +724,4 @@ def test_compiled_objective_matches_its_closed_form():
     assert p.columns == ["q0", "q1", "q2"]
     np.testing.assert_allclose(p.H, H, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(p.g, g, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(p.A, [[1.0, 0.0, 0.0, 1.0]])  # the soft inequality row with its slack

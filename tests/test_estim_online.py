@@ -100,3 +100,22 @@ def test_a_recursive_update_needs_the_measurements_size():
         estimator.update(np.zeros(5), 0.0, {"distance": [1.0, 2.0]})
     with pytest.raises(EstimatorSpecError, match="'c1' is a measurement constraint"):
         estimator.update(np.zeros(5), 0.0, {"c1": 0.0})
+
+
+def test_a_wild_sample_is_refused_by_the_gate_and_the_task_keeps_the_prediction():
+    from etasl.estimators import UpdateRejected
+
+    spec = CONVEYOR.conveyor_model(Context())
+    controller = TaskController(spec.context)
+    online = OnlineEstimation(controller, spec, gate=100.0, history=False)
+    online.step({"camera": 0.05})
+    before = online.estimator.mean.copy()
+    controller.tick(0.01)
+    for wild, refusal, message in ((1e300, UpdateRejected, "refused"), (float("nan"), EstimatorSpecError, "finite")):
+        with pytest.raises(refusal, match=message):
+            online.step({"camera": wild})
+        assert np.all(np.abs(online.estimator.mean - before) < 0.01)  # the prediction, not the sample
+        assert controller.value_of("object_pos") == pytest.approx(online.estimator.mean[0])
+    velocities = controller.tick(0.01).joint_velocities
+    assert np.all(np.abs(velocities) < 1.0)
+    assert online.update_count == 1 and online.updates == [] and online.last_update.measured == ("camera",)

@@ -457,6 +457,11 @@ def test_await_from_a_connector_or_without_events_is_refused():
         build(bad)
     with pytest.raises(FsmModelError, match="list one or more event names"):
         build(state(trans(src="initial", tgt="a"), trans(src="a", tgt="a", events=["await(e_x, )"]), a=state()))
+    with pytest.raises(FsmModelError, match="an await event is written await"):
+        build(state(trans(src="initial", tgt="a"), trans(src="a", tgt="a", events=["await e_x"]), a=state()))
+    spaced = state(trans(src="initial", tgt="a"), trans(src="a", tgt="b", events=["await (e_x, e_y) "]),
+                   a=state(), b=state())
+    assert run(spaced, ["e_x"], ["e_y"]).active_leaf == "root.b"
 
 
 def test_e_at_fires_once_when_the_clock_passes_its_time_in_the_source_state():

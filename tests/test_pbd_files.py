@@ -65,7 +65,11 @@ def test_a_model_file_round_trips_with_equal_positions(tmp_path):
     (lambda d: d.update(method="spline"), "m: method = 'spline'; valid: cubic, linear"),
     (lambda d: d["ppca"].update(mean=["a"]), "m: ppca.mean: expected an array of numbers (finite)"),
     (lambda d: d["ppca"].update(noise_variance=-1.0), "m: ppca.noise_variance = -1.0 must be > 0"),
-    (lambda d: d["ppca"]["modes"].pop(), "m: ppca.modes has 149 rows; ppca.mean has 150 entries"),
+    (lambda d: d["ppca"]["modes"].pop(), "m: ppca.modes: 149 rows; ppca.mean has 150 entries"),
+    (lambda d: d["ppca"].update(modes=0), "m: ppca.modes: expected a list of rows"),
+    (lambda d: d["ppca"].update(eigenvalues=[1.0]), "m: ppca.eigenvalues: expected at least 3 values >= 0"),
+    (lambda d: d["ppca"]["eigenvalues"].reverse(), "m: ppca.eigenvalues: expected at least 3 values >= 0"),
+    (lambda d: d.update(durations=[]), "m: durations: expected null or a non-empty array"),
     (lambda d: d.update(knots=d["knots"][:-1]), "m: trajectory model: 49 points x 3 dof does not match"),
 ])
 def test_a_bad_model_file_is_refused_naming_the_field(change, message):
@@ -88,6 +92,11 @@ def test_bad_csv_demonstrations_are_refused_with_file_and_line(tmp_path):
     path.write_text("t,x\n0,1\n")
     with pytest.raises(SpecError, match=r"d.csv:1: no column 'time'"):
         read_demonstration(path, None)
+    path.write_bytes(b"\xff\xfe\x00t")
+    with pytest.raises(SpecError, match=r"d.csv: not a CSV text file"):
+        read_demonstration(path, None)
+    path.write_text("\ufefftime,x\n0,1\n0.1,2\n\n")  # a spreadsheet's byte order mark, a blank last line
+    np.testing.assert_array_equal(read_demonstration(path, None).positions, [[1.0], [2.0]])
     assert main(["pbd", "fit", str(path), "--out", str(tmp_path / "m.json")]) == 2  # not a .pbd.json name
 
 
@@ -120,9 +129,13 @@ def test_demonstrated_trajectory_fields_in_lua(tmp_path):
     ('DemonstratedTrajectory{ context = ctx, name = "r", model = "reach.pbd.json", durration = 2 }',
      "unknown field 'durration'; did you mean 'duration'?"),
     ('DemonstratedTrajectory{ context = ctx, name = "r", model = "/etc/passwd" }',
-     "file '/etc/passwd': here a spec reads only robots of example-robot-data by name"),
+     "file '/etc/passwd': here a spec reads only files uploaded with it"),
+    ('DemonstratedTrajectory{ context = ctx, name = "r", model = "panda" }',  # a robot name is no model file
+     "file 'panda': here a spec reads only files uploaded with it"),
     ('local t = DemonstratedTrajectory{ context = ctx, name = "r", model = "reach.pbd.json" }\nt.name = "x"',
      "DemonstratedTrajectory.name is read-only"),
+    ('local t = DemonstratedTrajectory{ context = ctx, name = "r", model = "reach.pbd.json" }\nt:points(1e7)',
+     "points(10000000.0): the count must be an integer 1 .. 10000"),
 ])
 def test_demonstrated_trajectory_errors_in_lua_name_the_field_and_line(tmp_path, body, message):
     save_model(obstacle.model(), tmp_path / "reach.pbd.json")

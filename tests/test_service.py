@@ -457,6 +457,11 @@ def test_an_online_estimator_runs_beside_the_task_and_bad_samples_are_logged(cli
     assert estimates["updates"] >= 10 and estimates["last_update"]["measured"] == ["camera"]
     assert estimates["last_update"]["dof"] == 1 and isinstance(estimates["last_update"]["consistent"], bool)
     assert find_value(states[-1], "object_pos") == estimates["values"]["object_pos"]  # etasl watch --values
+    x_before = states[-1]["positions"]["x"]
+    client.measure("belt", "camera", 1e6)  # one wild sample (1000 km): refused, the robot does not jump
+    refused = wait_for(lambda: client.status("belt")["estimates"]["refused"] >= 1 and client.status("belt"))
+    assert "refused as an outlier" in refused["estimates"]["error"]
+    assert abs(refused["estimates"]["values"]["object_pos"] - 0.3) < 0.01 and abs(refused["positions"]["x"] - x_before) < 0.01
     client.measure("belt", "camera", [1.0, 2.0])
     client.measure("belt", "nope", 1.0)
     client.measure("belt", "camera", "far")

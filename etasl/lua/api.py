@@ -275,9 +275,19 @@ OBJECT_TAGS: dict[type, str] = {
 }
 
 # --- programming by demonstration: what DemonstratedTrajectory{} returns --------------------------------
+MAX_TRAJECTORY_POINTS = 10_000  # Python work the Lua instruction cap does not see
+
+
+def _point_count(count: Any) -> int:
+    n = to_number(count, "points: count")
+    if not (n == int(n) and 1 <= n <= MAX_TRAJECTORY_POINTS):
+        raise SpecError(f"points({count!r}): the count must be an integer 1 .. {MAX_TRAJECTORY_POINTS}")
+    return int(n)
+
+
 TRAJECTORY_METHODS: dict[str, Method] = {
     "at": DemonstratedTrajectory.at,  # p(s, x) at another progress
-    "points": lambda t, count: [{"s": s, "position": p} for s, p in t.points(int(to_number(count, "points: count")))],
+    "points": lambda t, count: [{"s": s, "position": p} for s, p in t.points(_point_count(count))],
     "mean": lambda t, s: t.model.expression(s),  # b(s), the mean trajectory, as an expression
     "mean_at": lambda t, s: t.model.position(to_number(s, "mean_at: s")).tolist(),  # b(s) as numbers
 }

@@ -46,10 +46,11 @@ class Bridge:
     """The Python functions behind the Lua globals, methods and metatables of one sandbox."""
 
     def __init__(self, sandbox: Sandbox, module_finder: Callable[[str], tuple[str, str, bool]],
-                 resolve_file: Callable[[str], str], resolve_param: Callable[[str], tuple[str, str]]):
+                 resolve_file: Callable[[str], str], resolve_param: Callable[[str], tuple[str, str]],
+                 resolve_data_file: Callable[[str], str]):
         self.sandbox = sandbox
         self.find_module = module_finder
-        self.resolve_file = resolve_file
+        self.resolve_data_file = resolve_data_file
         self.methods: dict[str, dict[str, Callable[..., Any]]] = {
             tag: {**api.COMMON, **methods} for tag, methods in api.EXPRESSION_METHODS.items()
         }
@@ -191,7 +192,7 @@ class Bridge:
         return self.export(list(value) if isinstance(value, tuple) else value)  # a tuple would be several results
 
     def setfield(self, tag: str, obj: Any, name: str, value: Any) -> None:
-        if tag in api.READ_ONLY_TAGS:
+        if tag in api.READ_ONLY_TAGS:  # _bridge.lua calls this for known fields only
             raise SpecError(f"{tag}.{name} is read-only")
         current = getattr(obj, name)
         if isinstance(current, bool):
@@ -218,7 +219,7 @@ class Bridge:
 
     # --- table constructors -------------------------------------------------------------------------
     def table_call(self, kind: str, table: Any) -> tuple:
-        return self.export(fields.call(kind, dict(table.items()), self.resolve_file))
+        return self.export(fields.call(kind, dict(table.items()), self.resolve_data_file))
 
     @staticmethod
     def not_a_table(kind: str, value: Any) -> None:

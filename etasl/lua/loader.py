@@ -66,7 +66,8 @@ class LuaSession:
         self.sources = SourceFiles()
         self.folders: list[Path] = []
         self.sandbox = sb.Sandbox(options.limits, options.print_sink)
-        self.bridge = Bridge(self.sandbox, self.find_module, self.resolve_file, self.resolve_param)
+        self.bridge = Bridge(self.sandbox, self.find_module, self.resolve_file, self.resolve_param,
+                             self.resolve_data_file)
         self._start()
 
     def _start(self) -> None:
@@ -115,10 +116,17 @@ class LuaSession:
 
     def resolve_file(self, path: Any) -> str:
         """A URDF path as the spec gives it: as is, else beside a spec file; robot names pass through."""
+        return self._resolve(path, robots=True)
+
+    def resolve_data_file(self, path: Any) -> str:
+        """A data file a spec names (a trajectory model): as is, else beside a spec file."""
+        return self._resolve(path, robots=False)
+
+    def _resolve(self, path: Any, robots: bool) -> str:
         if not isinstance(path, str):
-            raise SpecError(f"readFromFile expects a file name, got {type(path).__name__}")
+            raise SpecError(f"expected a file name, got {type(path).__name__}")
         if self.options.confine_files:
-            return self._confined_file(path)
+            return self._confined_file(path, robots)
         if Path(path).is_file():
             return path
         for folder in self.folders:
@@ -126,16 +134,16 @@ class LuaSession:
                 return str(folder / path)
         return path
 
-    def _confined_file(self, path: str) -> str:
-        """Only a robot name, or a file inside the spec files' folders (no way out of them)."""
-        if path in ROBOTS:
+    def _confined_file(self, path: str, robots: bool) -> str:
+        """Only a robot name (for robots), or a file inside the spec files' folders (no way out of them)."""
+        if robots and path in ROBOTS:
             return path
         for folder in self.folders:
             candidate = (folder / path).resolve()
             if candidate.is_relative_to(folder.resolve()) and candidate.is_file():
                 return str(candidate)
-        raise SpecError(f"file {path!r}: here a spec reads only robots of example-robot-data by name "
-                        f"({', '.join(sorted(ROBOTS)[:6])}, ...) and files uploaded with it")
+        robot_names = f"robots of example-robot-data by name ({', '.join(sorted(ROBOTS)[:6])}, ...) and " if robots else ""
+        raise SpecError(f"file {path!r}: here a spec reads only {robot_names}files uploaded with it")
 
     def resolve_param(self, name: Any) -> tuple[str, str]:
         """readFromParam: a parameter (--set name=file.urdf or XML text), else a robot of example-robot-data."""

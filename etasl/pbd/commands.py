@@ -24,30 +24,37 @@ from .trajectory import METHODS, TrajectoryModel
 
 def read_demonstration(path: Path, columns: list[str] | None, time_column: str = "time") -> Demonstration:
     """One demonstration from a CSV file; a SpecError names the file, line and column that are wrong."""
-    try:
-        with path.open(newline="") as f:
-            rows = list(csv.reader(f))
-    except OSError as error:
-        raise SpecError(f"{path}: cannot be read: {error.strerror}") from None
+    rows = _rows(path)
     if not rows:
         raise SpecError(f"{path}: empty file; expected a header row ({time_column}, then the degrees of freedom)")
-    header = [h.strip() for h in rows[0]]
+    header_line, header = rows[0][0], [h.strip() for h in rows[0][1]]
+    where = f"{path}:{header_line}"
     if time_column not in header:
-        raise SpecError(f"{path}:1: no column {time_column!r}; the columns are {', '.join(header)}")
+        raise SpecError(f"{where}: no column {time_column!r}; the columns are {', '.join(header)}")
     wanted = columns or [h for h in header if h != time_column]
     missing = [c for c in wanted if c not in header]
     if missing or not wanted:
-        raise SpecError(f"{path}:1: no column {missing[0]!r}; the columns are {', '.join(header)}" if missing
-                        else f"{path}:1: no column besides {time_column!r}")
+        raise SpecError(f"{where}: no column {missing[0]!r}; the columns are {', '.join(header)}" if missing
+                        else f"{where}: no column besides {time_column!r}")
     indices = [header.index(c) for c in [time_column, *wanted]]
-    values = np.empty((len(rows) - 1, len(indices)))
-    for line, row in enumerate(rows[1:], start=2):
-        for j, index in enumerate(indices):
-            values[line - 2, j] = _number(row, index, f"{path}:{line}: column {header[index]!r}")
+    values = np.array([[_number(row, index, f"{path}:{line}: column {header[index]!r}") for index in indices]
+                       for line, row in rows[1:]]).reshape(-1, len(indices))
     try:
         return demonstration(values[:, 0], values[:, 1:])
     except SpecError as error:
         raise SpecError(f"{path}: {error}") from None
+
+
+def _rows(path: Path) -> list[tuple[int, list[str]]]:
+    """(line number, fields) of the rows that are not blank."""
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as f:  # -sig: a spreadsheet's byte order mark
+            reader = csv.reader(f)
+            return [(reader.line_num, row) for row in reader if any(cell.strip() for cell in row)]
+    except OSError as error:
+        raise SpecError(f"{path}: cannot be read: {error.strerror}") from None
+    except (UnicodeDecodeError, csv.Error) as error:
+        raise SpecError(f"{path}: not a CSV text file: {error}") from None
 
 
 def _number(row: list[str], index: int, where: str) -> float:

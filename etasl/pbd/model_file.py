@@ -61,6 +61,8 @@ def read_model(path: str | Path) -> TrajectoryModel:
 def loads_model(text: str, where: str = "the model") -> TrajectoryModel:
     try:
         data = json.loads(text, parse_constant=lambda token: _refuse(f"{where}: {token} is not a number here"))
+    except RecursionError:
+        raise SpecError(f"{where}: nested too deeply") from None
     except ValueError as error:
         raise SpecError(f"{where}: not valid JSON: {error}") from None
     d = _fields(data, where, _KEYS)
@@ -71,20 +73,33 @@ def loads_model(text: str, where: str = "the model") -> TrajectoryModel:
         raise SpecError(f"{where}: method = {d['method']!r}; valid: {', '.join(METHODS)}")
     knots = _array(d["knots"], f"{where}: knots", 1)
     durations = None if d["durations"] is None else _array(d["durations"], f"{where}: durations", 1)
+    if durations is not None and not (durations.size and np.all(durations > 0)):
+        raise SpecError(f"{where}: durations: expected null or a non-empty array of durations > 0")
     p = _fields(d["ppca"], f"{where}: ppca", _PPCA_KEYS)
     mean = _array(p["mean"], f"{where}: ppca.mean", 1)
-    modes = _array(p["modes"], f"{where}: ppca.modes", 2) if p["modes"] else np.zeros((mean.size, 0))
-    if modes.shape[0] != mean.size:
-        raise SpecError(f"{where}: ppca.modes has {modes.shape[0]} rows; ppca.mean has {mean.size} entries")
+    modes = _modes(p["modes"], mean.size, f"{where}: ppca.modes")
     noise = float(_array(p["noise_variance"], f"{where}: ppca.noise_variance", 0))
     if noise <= 0:
         raise SpecError(f"{where}: ppca.noise_variance = {noise} must be > 0")
-    ppca = PPCAModel(mean, modes, noise, _array(p["eigenvalues"], f"{where}: ppca.eigenvalues", 1),
-                     _integer(p["n_samples"], f"{where}: ppca.n_samples", 1))
+    eigenvalues = _array(p["eigenvalues"], f"{where}: ppca.eigenvalues", 1)
+    if eigenvalues.size < modes.shape[1] or np.any(eigenvalues < 0) or np.any(np.diff(eigenvalues) > 0):
+        raise SpecError(f"{where}: ppca.eigenvalues: expected at least {modes.shape[1]} values >= 0, in "
+                        "descending order")
+    ppca = PPCAModel(mean, modes, noise, eigenvalues, _integer(p["n_samples"], f"{where}: ppca.n_samples", 1))
     try:
         return TrajectoryModel.from_ppca(ppca, knots, dof, d["method"], durations)
     except SpecError as error:
         raise SpecError(f"{where}: {error}") from None
+
+
+def _modes(value: Any, rows: int, where: str) -> np.ndarray:
+    """H (rows x q): a list of rows; an empty list is a model without modes."""
+    if not isinstance(value, list):
+        raise SpecError(f"{where}: expected a list of rows (an empty list for no modes)")
+    modes = _array(value, where, 2) if value else np.zeros((rows, 0))
+    if modes.shape[0] != rows:
+        raise SpecError(f"{where}: {modes.shape[0]} rows; ppca.mean has {rows} entries")
+    return modes
 
 
 def _refuse(message: str) -> Any:

@@ -42,11 +42,11 @@ class CompiledProblem:
     """QP data for one active set: call :meth:`evaluate` with z, then read the views.
 
     The QP variables are x = (column velocities (n), soft-inequality slacks (mi)); the QP is
-    min 1/2 x^T H x + g^T x subject to ``lower <= (x; A x) <= upper``. Views (numpy arrays sharing
-    one output buffer, refreshed by each evaluate): ``H`` ((n + mi) x (n + mi)), ``g`` (n + mi),
-    ``A`` ((mh + mi) x (n + mi): hard rows, then soft inequality rows with their slack columns),
-    ``lower``/``upper`` (stacked simple bounds then row bounds, n + mi + mh + mi),
-    ``monitor_values``, ``output_values``.
+    min 1/2 x^T H x + g^T x subject to ``lower <= (x; A x) <= upper``. Refreshed by each evaluate:
+    ``H`` ((n + mi) x (n + mi)), ``g`` (n + mi), ``A`` ((mh + mi) x (n + mi): hard rows, then soft
+    inequality rows with their slack columns), ``lower``/``upper`` (stacked simple bounds then row
+    bounds, n + mi + mh + mi), ``monitor_values``, ``output_values``: views of the compiled
+    function's output buffer (H and A filled from it when there are slacks, see ``_make_views``).
     """
 
     def __init__(self, function: ca.Function, columns: list[str], blocks: dict[str, RowBlock],
@@ -77,14 +77,26 @@ class CompiledProblem:
         return len(self.columns) + self.ineq.size
 
     def _make_views(self, output_sizes: list[int]) -> None:
-        nx, m = self.n_variables, self.hard.size + self.ineq.size
-        shapes = [("H", (nx, nx)), ("g", (nx,)), ("A", (m, nx)), ("lower", (nx + m,)), ("upper", (nx + m,)),
-                  ("monitor_values", (len(self.monitors),)), ("output_values", (sum(output_sizes),))]
+        """Views of the output: the velocity block of H, the slack weights, g, the rows' Jacobian
+        (hard rows, then soft inequality rows), bounds, monitors, outputs. Without soft inequalities
+        H and A are those views themselves; with them, H and A are arrays of their own that
+        ``evaluate`` fills: their slack parts would make the output grow with the square of the
+        number of soft inequalities."""
+        n, mi, m = len(self.columns), self.ineq.size, self.hard.size + self.ineq.size
+        nx = n + mi
+        shapes = [("_h_velocity", (n, n)), ("_slack_weights", (mi,)), ("g", (nx,)), ("_row_jacobian", (m, n)),
+                  ("lower", (nx + m,)), ("upper", (nx + m,)), ("monitor_values", (len(self.monitors),)),
+                  ("output_values", (sum(output_sizes),))]
         offset = 0
         for name, shape in shapes:
             size = math.prod(shape)
             setattr(self, name, self.out[offset:offset + size].reshape(shape))  # row-major: what DAQP takes
             offset += size
+        if mi == 0:
+            self.H, self.A = self._h_velocity, self._row_jacobian
+            return
+        self.H, self.A = np.zeros((nx, nx)), np.zeros((m, nx))
+        self.A[self.hard.size:, n:] = np.eye(mi)  # each soft inequality row has its own slack
 
     def evaluate(self, z: np.ndarray) -> None:
         if self._pending is not None:
@@ -92,6 +104,11 @@ class CompiledProblem:
             self._bind(self.function)
         self.z[:] = z
         self._call()
+        if self.ineq.size:
+            n = len(self.columns)
+            self.H[:n, :n] = self._h_velocity
+            self.H.flat[n * (self.H.shape[0] + 1)::self.H.shape[0] + 1] = self._slack_weights
+            self.A[:, :n] = self._row_jacobian
 
 
 def _decision_columns(rows: list[ScalarConstraint], layout: StateLayout, allowed: set[str]) -> list[str]:
@@ -154,16 +171,18 @@ def compile_problem(ctx: Context, layout: StateLayout, rows: list[ScalarConstrai
     h_jac, h_low, h_high, _ = stacked("hard")
     e_jac, e_low, _, e_weight = stacked("eq")
     i_jac, i_low, i_high, i_weight = stacked("ineq")
-    hessian, gradient = _objective(var_weight, e_jac, e_low, e_weight, i_weight, regularization)
-    mh, mi = len(blocks["hard"]), len(blocks["ineq"])
-    a = ca.vertcat(ca.horzcat(h_jac, ca.SX(mh, mi)), ca.horzcat(i_jac, ca.SX.eye(mi)))
+    velocity_hessian, gradient = _objective(var_weight, e_jac, e_low, e_weight, regularization)
+    mi = len(blocks["ineq"])
+    slack_weights = i_weight + regularization
+    row_jacobian = ca.vertcat(h_jac, i_jac)
     box_lower, box_upper = _box_bounds(ctx, columns)
     no_bound = ca.DM.ones(mi, 1) * ca.inf
     lower = ca.vertcat(ca.DM(box_lower), -no_bound, h_low, i_low)
     upper = ca.vertcat(ca.DM(box_upper), no_bound, h_high, i_high)
     monitor_values = ca.vertcat(*(m.expr.sx for m in monitors)) if monitors else ca.SX(0, 1)
     output_values = ca.vertcat(*(ca.vec(o.sx) for o in outputs)) if outputs else ca.SX(0, 1)
-    flat = ca.vertcat(ca.vec(hessian.T), gradient, ca.vec(a.T), lower, upper, monitor_values, output_values)
+    flat = ca.vertcat(ca.vec(velocity_hessian.T), slack_weights, gradient, ca.SX(mi, 1), ca.vec(row_jacobian.T),
+                      lower, upper, monitor_values, output_values)
 
     constants = tuple(a for a in all_aux(rows, monitors, outputs) if a.kind == "constant")
     flat = expand_aux(ca.densify(flat), constants)
@@ -173,17 +192,13 @@ def compile_problem(ctx: Context, layout: StateLayout, rows: list[ScalarConstrai
     return CompiledProblem(function, columns, names, monitors, sizes)
 
 
-def _objective(var_weight: ca.SX, e_jac: ca.SX, b_eq: ca.SX, w_eq: ca.SX, w_ineq: ca.SX,
-               mu: float) -> tuple[ca.SX, ca.SX]:
-    """(H, g) over x = (column velocities, soft inequality slacks):
+def _objective(var_weight: ca.SX, e_jac: ca.SX, b_eq: ca.SX, w_eq: ca.SX, mu: float) -> tuple[ca.SX, ca.SX]:
+    """The velocity block of H and of g (the slacks add diag(W_ineq + mu) to H and nothing to g):
 
-    H = mu W_var + J_eq^T (W_eq + mu) J_eq, and diag(W_ineq + mu) on the slacks;  g = -J_eq^T (W_eq + mu) b_eq.
+    H_v = mu W_var + J_eq^T (W_eq + mu) J_eq,   g_v = -J_eq^T (W_eq + mu) b_eq.
     """
     weighted = ca.diag(w_eq + mu) @ e_jac
-    velocity_block = e_jac.T @ weighted + ca.diag(mu * var_weight)
-    hessian = ca.diagcat(velocity_block, ca.diag(w_ineq + mu))
-    gradient = ca.vertcat(-(weighted.T @ b_eq), ca.SX(w_ineq.numel(), 1))
-    return hessian, gradient
+    return e_jac.T @ weighted + ca.diag(mu * var_weight), -(weighted.T @ b_eq)
 
 
 def all_aux(rows, monitors, outputs) -> tuple[Aux, ...]:

@@ -2,7 +2,7 @@
 -- a one-axis robot x follows an object on a belt of unknown, drifting speed. The camera on the
 -- robot measures object_pos - x; the estimator "conveyor" publishes object_pos and its rate
 -- belt_speed into the task. Run online in the service:
---   etasl upload belt examples/estimators/conveyor.lua --settings '{"estimator": "conveyor"}'
+--   etasl upload belt examples/estimators/conveyor.lua --estimator conveyor
 --   then put camera samples on etasl/belt/measure/camera
 require("context")
 require("estimcontext")

@@ -7,7 +7,8 @@
 --   traj:at(s)         p at another progress value or expression
 --   traj.progress, traj.shape, traj.shape_names, traj.progress_name, traj.duration_input
 -- A model file comes from `etasl pbd fit` (or etasl.pbd.model_file.save_model); the file is found
--- like readFromFile's (beside the spec; in the service, among the files uploaded with it).
+-- like readFromFile's (the path as given, else beside the spec; in the service, only among the
+-- files uploaded with it).
 
 local B = ...
 require("context")
