@@ -175,7 +175,8 @@ def add_client_commands(commands: argparse._SubParsersAction) -> None:
 
     act = commands.add_parser("activate", help="activate and deactivate groups of a context (+name -name -prefix*)")
     act.add_argument("context")
-    act.add_argument("cmd", nargs="+", help="activate_cmd tokens, e.g. +global.going_to_pos1 -global.going_to_neutral")
+    act.add_argument("cmd", nargs="+", help="activate_cmd tokens after --, e.g. -- +global.going_to_pos1 "
+                                            "-global.going_to_neutral (or one quoted string)")
     act.add_argument("--no-wait", action="store_true", help="put the command without waiting for it to be applied")
     _common(act)
     act.set_defaults(run=run_activate)

@@ -256,8 +256,8 @@ def _warnings(machine: Machine) -> list[str]:
         if node is machine.root:
             continue
         if isinstance(node, MState) and node.is_leaf and not _can_leave(node):
-            found.append(f"state {node.fqn} has no outgoing transition (nor has any state enclosing it): "
-                         "once entered, the statechart can never leave it")
+            found.append(f"state {node.fqn} is final: no transition leaves it or a state enclosing it "
+                         "(right for the end of a task, a mistake anywhere else)")
         if isinstance(node, MConnector) and not node.outgoing:
             found.append(f"connector {node.fqn} has no outgoing transition: a transition into it never completes")
         if isinstance(node, MState) and node not in entered:

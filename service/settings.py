@@ -127,7 +127,8 @@ class EstimatorSettings:
 class ContextSettings:
     """rate (Hz, up to 1 kHz), decimation (a state sample every n ticks), autostart, driver, robot
     (a robot name of example-robot-data or an uploaded ``.urdf`` file, for dashboards), fsm (an
-    uploaded statechart file), event_postfix (events are sent as ``name@postfix``), backend,
+    uploaded statechart file; statecharts lists every file attached so far, which stays a
+    statechart after ``fsm none``), event_postfix (events are sent as ``name@postfix``), backend,
     regularization, native (generated C code for the QP data, built in the background; default on),
     diagnostics (constraint errors and monitor values in the state), estimator (an estimator the spec
     declares, run online beside the task: EstimatorSettings), params (for Lua)."""
@@ -138,6 +139,7 @@ class ContextSettings:
     driver: DriverSettings = field(default_factory=DriverSettings)
     robot: str | None = None
     fsm: str | None = None
+    statecharts: tuple[str, ...] = ()  # every file attached as a statechart so far: never a task file
     event_postfix: str | None = None
     backend: str = "daqp"
     regularization: float | None = None
@@ -172,6 +174,15 @@ class ContextSettings:
         for name in ("robot", "fsm", "event_postfix"):
             if name in d:
                 changes[name] = _text(d[name], f"{where}.{name}")
+        statecharts = list(s.statecharts)
+        if "statecharts" in d:
+            value = d["statecharts"]
+            if not isinstance(value, (list, tuple)) or len(value) > 256:
+                raise ProtocolError(f"{where}.statecharts: expected a list of file names")
+            statecharts = [_text(v, f"{where}.statecharts[{k}]", allow_none=False) for k, v in enumerate(value)]
+        if changes.get("fsm"):
+            statecharts.append(changes["fsm"])
+        changes["statecharts"] = tuple(dict.fromkeys(statecharts))
         if "backend" in d:
             if d["backend"] not in BACKENDS:
                 raise ProtocolError(f"{where}.backend = {d['backend']!r}; valid: {', '.join(BACKENDS)}")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import tempfile
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Collection, Mapping, Sequence
 
 from etasl.context import Context
 from etasl.errors import SpecError
@@ -20,18 +20,18 @@ from etasl.pbd.model_file import SUFFIX as MODEL_SUFFIX
 from .protocol import SpecFile
 
 
-def task_files(files: Sequence[SpecFile], statechart: str | None = None) -> list[SpecFile]:
-    """The files that define the task, in upload order: not the statecharts (``*.fsm.lua`` and the one
-    named by the ``fsm`` setting), not the robot descriptions, not the trajectory models (``*.pbd.json``,
-    which a Lua task reads)."""
+def task_files(files: Sequence[SpecFile], statecharts: Collection[str] = ()) -> list[SpecFile]:
+    """The files that define the task, in upload order: not the statecharts (``*.fsm.lua`` and those
+    attached by the ``fsm`` setting), not the robot descriptions, not the trajectory models
+    (``*.pbd.json``, which a Lua task reads)."""
     return [f for f in files if f.name.endswith((".lua", ".json")) and not f.name.endswith(MODEL_SUFFIX)
-            and not f.is_statechart and f.name != statechart]
+            and not f.is_statechart and f.name not in statecharts]
 
 
 def build_context(files: Sequence[SpecFile], params: Mapping[str, object] | None = None,
-                  statechart: str | None = None) -> Context:
+                  statecharts: Collection[str] = ()) -> Context:
     """A new Context from uploaded files; a SpecError names the file and what is wrong."""
-    task = task_files(files, statechart)
+    task = task_files(files, statecharts)
     if not task:
         names = ", ".join(f.name for f in files) or "none"
         raise SpecError(f"no task file (.lua or a .json spec document) among the uploaded files: {names}")

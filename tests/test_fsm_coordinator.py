@@ -173,7 +173,7 @@ def test_etasl_simulate_with_fsm_and_fsm_draw(tmp_path, capsys):
     captured = capsys.readouterr()
     assert code == 0, captured.err
     assert "statechart in root.finish" in captured.out
-    assert "warning: examples/fsm/positioning_fsm.py: state root.finish has no outgoing transition" in captured.err
+    assert "warning: examples/fsm/positioning_fsm.py: state root.finish is final" in captured.err
     with out.open() as handle:
         header = next(csv.reader(handle))
     assert header[-2:] == ["events", "fsm_state"]

@@ -356,6 +356,8 @@ def test_a_lua_task_with_its_statechart(client):
     wait_for(lambda: client.status("pr2")["fsm"]["state"] == "root.going_to_pos2")
     assert client.control("pr2", "fsm none") == "statechart detached"
     assert client.status("pr2")["settings"]["fsm"] is None
+    client.control("pr2", "reset", timeout=60)  # the detached statechart file is still no task file
+    assert client.status("pr2")["status"] == "running" and client.status("pr2")["fsm"]["state"] is None
 
 
 def test_a_build_that_takes_too_long_is_stopped_and_refused(tmp_path):

@@ -4,9 +4,9 @@ online estimator.
 
     .venv/bin/python examples/estimators/run_examples.py [OUT_FOLDER]
 
-writes OUT_FOLDER/table_data.csv, table_result.json, table_estimates.png, the same for the laser
-calibration, and conveyor_tracking.png (default folder: out/), and prints the estimates with their
-standard deviations and the conveyor's tracking errors.
+writes OUT_FOLDER/table_trajectory.csv (the robot poses), table_data.csv, table_result.json,
+table_estimates.png, the same for the laser calibration, and conveyor_tracking.png (default folder:
+out/), and prints the estimates with their standard deviations and the conveyor's tracking errors.
 """
 
 import importlib.util
@@ -31,7 +31,17 @@ def _module(name):
     return module
 
 
+def write_trajectory(path: Path, time, robot) -> None:
+    """The robot poses as a trajectory file (time and robot variables), the input of simulate-measurements."""
+    import numpy as np
+
+    names = list(robot)
+    rows = np.column_stack([time, *(robot[n] for n in names)])
+    np.savetxt(path, rows, delimiter=",", header=",".join(["time", *names]), comments="", fmt="%.17g")
+
+
 def run(name, spec, time, robot, truth, out: Path) -> None:
+    write_trajectory(out / f"{name}_trajectory.csv", time, robot)
     simulation = simulate_measurements(spec, time, robot, truth, seed=1)
     write_data(out / f"{name}_data.csv", spec, simulation.data)
     result = smooth(spec, simulation.data)
