@@ -10,7 +10,7 @@ service's ``wait_until``, phases spread over the period as the service spreads i
 60 us of busy work a period, no etasl, no Zenoh. Where the bare loop
 misses its deadlines, no loop on this machine can keep them.
 
-    .venv/bin/python benchmarks/service_jitter.py [--contexts 1 4 16] [--seconds 6] [--spin-us 0] [--realtime]
+    .venv/bin/python benchmarks/service_jitter.py [--contexts 1 4 16] [--seconds 6] [--rate 1000] [--spin-us 0] [--realtime]
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def measure(contexts: int, seconds: float = 6.0, rate: float = 1000.0, spin_us: 
             "machine": machine()}
 
 
-def _bare_loop(seconds: float, spin: float, realtime: bool, phase: float, out) -> None:
+def _bare_loop(seconds: float, spin: float, realtime: bool, phase: float, period: float, out) -> None:
     import ctypes
     import os
 
@@ -64,7 +64,7 @@ def _bare_loop(seconds: float, spin: float, realtime: bool, phase: float, out) -
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
         except OSError:
             pass
-    period, errors = 1e-3, []
+    errors = []
     deadline = (int(time.monotonic() / period) + 1) * period + phase * period
     last, end = None, deadline + seconds
     while deadline < end:
@@ -82,10 +82,12 @@ def _bare_loop(seconds: float, spin: float, realtime: bool, phase: float, out) -
     out.put(np.array(errors))
 
 
-def baseline(contexts: int, seconds: float = 4.0, spin_us: float = 0.0, realtime: bool = False) -> dict:
+def baseline(contexts: int, seconds: float = 4.0, spin_us: float = 0.0, realtime: bool = False,
+             rate: float = 1000.0) -> dict:
     """The floor of this machine: bare processes on the same schedule."""
     queue = multiprocessing.Queue()
-    processes = [multiprocessing.Process(target=_bare_loop, args=(seconds, spin_us * 1e-6, realtime, k / contexts, queue))
+    processes = [multiprocessing.Process(target=_bare_loop,
+                                         args=(seconds, spin_us * 1e-6, realtime, k / contexts, 1.0 / rate, queue))
                  for k in range(contexts)]
     for p in processes:
         p.start()
@@ -93,7 +95,7 @@ def baseline(contexts: int, seconds: float = 4.0, spin_us: float = 0.0, realtime
     for p in processes:
         p.join()
     p99 = [float(np.percentile(e, 99)) for e in errors]
-    return {"contexts": contexts, "bare": True, "spin_us": spin_us, "realtime": realtime,
+    return {"contexts": contexts, "bare": True, "spin_us": spin_us, "realtime": realtime, "rate": rate,
             "period_error_us": {"p50": statistics.median(float(np.percentile(e, 50)) for e in errors),
                                 "p99_median": statistics.median(p99), "p99_worst": max(p99),
                                 "max": max(float(e.max()) for e in errors)}}
@@ -102,7 +104,7 @@ def baseline(contexts: int, seconds: float = 4.0, spin_us: float = 0.0, realtime
 def bare_line(r: dict) -> str:
     e = r["period_error_us"]
     sched = "SCHED_FIFO" if r["realtime"] else "normal"
-    return (f"{r['contexts']:>2} bare loop(s) (spin {r['spin_us']:g} us, {sched}):     period error p50 {e['p50']:.1f} us, "
+    return (f"{r['contexts']:>2} bare loop(s) at {r['rate']:g} Hz (spin {r['spin_us']:g} us, {sched}): period error p50 {e['p50']:.1f} us, "
             f"p99 {e['p99_median']:.1f} us (worst {e['p99_worst']:.1f}), max {e['max']:.0f} us")
 
 
@@ -117,15 +119,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--contexts", type=int, nargs="+", default=[1, 4, 16])
     parser.add_argument("--seconds", type=float, default=6.0)
+    parser.add_argument("--rate", type=float, default=1000.0, help="ticks per second (default 1000)")
     parser.add_argument("--spin-us", type=float, default=0.0)
     parser.add_argument("--realtime", action="store_true")
     parser.add_argument("--json", help="write the results here")
     args = parser.parse_args()
     results, floors = [], []
     for n in args.contexts:
-        floors.append(baseline(n, min(args.seconds, 4.0), args.spin_us, args.realtime))
+        floors.append(baseline(n, args.seconds, args.spin_us, args.realtime, args.rate))
         print(bare_line(floors[-1]), flush=True)
-        results.append(measure(n, args.seconds, spin_us=args.spin_us, realtime=args.realtime))
+        results.append(measure(n, args.seconds, args.rate, spin_us=args.spin_us, realtime=args.realtime))
         print(line(results[-1]), flush=True)
     dump(args.json, {"runs": results, "bare": floors})
 
