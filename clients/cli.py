@@ -1,4 +1,4 @@
-"""The client subcommands of ``etasl``: upload, activate, control, watch, status, ls."""
+"""The client subcommands of ``etasl``: upload, activate, input, measure, control, watch, status, ls."""
 
 from __future__ import annotations
 
@@ -80,6 +80,26 @@ def run_activate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _json_value(text: str, what: str) -> Any:
+    try:
+        return json.loads(text)
+    except ValueError:
+        raise ClientError(f"{what} {text!r}: expected JSON, e.g. 0.2 or [0.4, 0.1, 0.8]") from None
+
+
+def run_input(args: argparse.Namespace) -> int:
+    derivative = None if args.derivative is None else _json_value(args.derivative, "--derivative")
+    with _client(args) as client:
+        client.set_input(args.context, args.name, _json_value(args.value, "value"), derivative)
+    return 0
+
+
+def run_measure(args: argparse.Namespace) -> int:
+    with _client(args) as client:
+        client.measure(args.context, args.name, _json_value(args.value, "value"))
+    return 0
+
+
 def run_control(args: argparse.Namespace) -> int:
     with _client(args) as client:
         print(client.control(args.context, " ".join(args.command), timeout=max(args.timeout, 120.0)))
@@ -148,6 +168,18 @@ def run_ls(args: argparse.Namespace) -> int:
     return 0
 
 
+def _put_command(commands: argparse._SubParsersAction, name: str, help_text: str, what: str, value: str,
+                 run) -> argparse.ArgumentParser:
+    """A command that puts one JSON value on a key of a context (a put has no reply: see etasl watch)."""
+    parser = commands.add_parser(name, help=f"{help_text} (errors appear in etasl watch)")
+    parser.add_argument("context")
+    parser.add_argument("name", help=what)
+    parser.add_argument("value", help=value)
+    _common(parser)
+    parser.set_defaults(run=run)
+    return parser
+
+
 def add_client_commands(commands: argparse._SubParsersAction) -> None:
     up = commands.add_parser("upload", help="upload a spec to a running service (creates or replaces a context)")
     up.add_argument("context", help="the context's name")
@@ -180,6 +212,13 @@ def add_client_commands(commands: argparse._SubParsersAction) -> None:
     act.add_argument("--no-wait", action="store_true", help="put the command without waiting for it to be applied")
     _common(act)
     act.set_defaults(run=run_activate)
+
+    inp = _put_command(commands, "input", "put a value on an input channel of a context", "the input channel",
+                       "JSON: a number, [x, y, z], a 4x4 Frame, [x, y, z, qx, qy, qz, qw], ...", run_input)
+    inp.add_argument("--derivative", help="JSON: the value's time derivative (a twist for a Frame)")
+    _put_command(commands, "measure", "put a sample for a context's online estimator",
+                 "the measurement (a Meas{} of the estimator)",
+                 "JSON: a number or a flat array, the rows of the measurement's model", run_measure)
 
     ctl = commands.add_parser("control", help="start, stop, reset, fsm FILE|none, rate HZ, decimation N, delete")
     ctl.add_argument("context")

@@ -58,6 +58,13 @@ def test_the_upload_ls_status_activate_and_control_commands(served, tmp_path, ca
     assert "demo: running at 200 Hz" in status and "active: global global.going_to_pos1" in status
     assert main(["status", "demo", "--json", *connection(served)]) == 0
     assert json.loads(capsys.readouterr().out)["settings"]["decimation"] == 4
+    assert main(["input", "demo", "offset", "0.2", *connection(served)]) == 0
+    with EtaslClient(served.network) as client:
+        states = []
+        client.subscribe_state("demo", states.append)
+        wait_for(lambda: states and abs(states[-1]["outputs"]["tip"][0] - 1.2) < 0.01)  # the offset moved the target
+    assert main(["input", "demo", "offset", "zero", *connection(served)]) == 2
+    assert "value 'zero': expected JSON" in capsys.readouterr().err
     assert main(["control", "demo", "stop", *connection(served)]) == 0
     assert capsys.readouterr().out.strip() == "stopped"
 
@@ -115,7 +122,7 @@ def test_upload_with_an_online_estimator_and_its_status_line(served, capsys):
     assert main(["upload", "belt", str(conveyor), "--estimator", "conveyor", *connection(served)]) == 0
     with EtaslClient(served.network) as client:
         for _ in range(20):
-            client.measure("belt", "camera", 0.25)
+            assert main(["measure", "belt", "camera", "0.25", *connection(served)]) == 0
             time.sleep(0.02)
         wait_for(lambda: client.status("belt")["estimates"]["updates"] >= 5)
         status = client.status("belt")
