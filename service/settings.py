@@ -174,15 +174,8 @@ class ContextSettings:
         for name in ("robot", "fsm", "event_postfix"):
             if name in d:
                 changes[name] = _text(d[name], f"{where}.{name}")
-        statecharts = list(s.statecharts)
-        if "statecharts" in d:
-            value = d["statecharts"]
-            if not isinstance(value, (list, tuple)) or len(value) > 256:
-                raise ProtocolError(f"{where}.statecharts: expected a list of file names")
-            statecharts = [_text(v, f"{where}.statecharts[{k}]", allow_none=False) for k, v in enumerate(value)]
-        if changes.get("fsm"):
-            statecharts.append(changes["fsm"])
-        changes["statecharts"] = tuple(dict.fromkeys(statecharts))
+        known = _statecharts(d["statecharts"], f"{where}.statecharts") if "statecharts" in d else s.statecharts
+        changes["statecharts"] = tuple(dict.fromkeys([*known, *([changes["fsm"]] if changes.get("fsm") else [])]))
         if "backend" in d:
             if d["backend"] not in BACKENDS:
                 raise ProtocolError(f"{where}.backend = {d['backend']!r}; valid: {', '.join(BACKENDS)}")
@@ -196,6 +189,12 @@ class ContextSettings:
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
+
+
+def _statecharts(value: Any, where: str) -> tuple[str, ...]:
+    if not isinstance(value, (list, tuple)) or len(value) > 256:
+        raise ProtocolError(f"{where}: expected a list of file names")
+    return tuple(_text(v, f"{where}[{k}]", allow_none=False) for k, v in enumerate(value))
 
 
 def _params(value: Any, where: str) -> dict[str, float | str]:

@@ -178,3 +178,12 @@ def test_estimator_settings_take_a_name_or_run_time_values_and_round_trip():
         ContextSettings.from_json({"estimator": {"name": "c", "initial_value": 1.0}})
     with pytest.raises(ProtocolError, match="settings.estimator.name = None"):
         ContextSettings.from_json({"estimator": {"initial_cov": 1.0}})
+
+
+def test_a_file_attached_as_statechart_stays_one_after_it_is_detached():
+    attached = ContextSettings.from_json({"fsm": "coordination.lua"})
+    detached = ContextSettings.from_json({"fsm": None}, attached)
+    assert attached.statecharts == detached.statecharts == ("coordination.lua",) and detached.fsm is None
+    assert ContextSettings.from_json(detached.to_json()) == detached
+    with pytest.raises(ProtocolError, match="settings.statecharts: expected a list of file names"):
+        ContextSettings.from_json({"statecharts": "coordination.lua"})
