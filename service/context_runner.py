@@ -383,7 +383,7 @@ class RateLoop:
     callbacks, the pipe to the service) through :meth:`submit`; the loop runs them between ticks, in
     order. Input values and measurement samples go to ``inputs``
     (``input/<channel>`` or ``measure/<name>`` -> the newest value): a signal's newest sample is all a
-    tick needs, so a flood of inputs costs one assignment each, not a queue that grows.
+    tick needs, so a flood of inputs costs one assignment each (:meth:`set_newest`), not a queue that grows.
     ``publish(events, runtime, start)`` is called after each tick that produced events (``start``: the
     tick's start on the monotonic clock); ``sample(runtime)`` every ``decimation`` ticks.
     """
@@ -407,6 +407,15 @@ class RateLoop:
         if len(self.commands) >= MAX_PENDING:
             return False
         self.commands.append(command)
+        return True
+
+    def set_newest(self, key: str, apply: Callable[[ContextRuntime], None]) -> bool:
+        """Keeps ``apply`` as the newest value of ``key`` (``input/<channel>``, ``measure/<name>``) for
+        the next tick; False (refused) for a new key when MAX_PENDING keys wait already (a flood of
+        made-up names)."""
+        if key not in self.inputs and len(self.inputs) >= MAX_PENDING:
+            return False
+        self.inputs[key] = apply
         return True
 
     def _apply_commands(self) -> None:

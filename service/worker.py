@@ -242,7 +242,8 @@ class Worker:
             except EtaslError as error:
                 self._log(f"{what} {name!r}: {error}")
 
-        self.loop.inputs[f"{kind}/{name}"] = apply
+        if not self.loop.set_newest(f"{kind}/{name}", apply):
+            self._log(f"{what} {name!r}: too many different names waiting for the next tick; refused")
 
     def _answer(self, query: Any, ok: bool, text: str) -> None:
         """Replies to a query, or (for a put, which has no reply) logs an error."""

@@ -419,10 +419,12 @@ def test_a_flood_of_commands_is_bounded_and_inputs_keep_only_their_newest_value(
     accepted = sum(loop.submit(lambda r, k=k: r.applied.append(k)) for k in range(MAX_PENDING + 10))
     assert accepted == MAX_PENDING
     for value in range(1000):
-        loop.inputs["input/offset"] = lambda r, v=value: r.applied.append(("offset", v))
+        assert loop.set_newest("input/offset", lambda r, v=value: r.applied.append(("offset", v)))
     loop._apply_commands()
     assert runtime.applied[0] == ("offset", 999) and len(runtime.applied) == MAX_PENDING + 1
     assert not loop.commands and not loop.inputs
+    kept = sum(loop.set_newest(f"measure/m{k}", lambda r: None) for k in range(MAX_PENDING + 10))  # made-up names
+    assert kept == MAX_PENDING and loop.set_newest("measure/m0", lambda r: None)  # a waiting name is replaced
 
 
 def test_a_worker_cannot_grow_beyond_its_memory_limit():
