@@ -1,5 +1,6 @@
 """The controller service over real Zenoh sessions on 127.0.0.1 (peer mode, scouting off, free ports)."""
 
+import contextlib
 import importlib.util
 import json
 import os
@@ -252,20 +253,27 @@ def test_a_restarted_service_restores_its_contexts(tmp_path):
         assert any("demo: restored" in m and "going_to_pos2" in m for m in second.messages)
 
 
-def test_killing_the_service_loses_no_accepted_upload(tmp_path):
-    port, store = free_port(), tmp_path / "store"
+@contextlib.contextmanager
+def serve_process(port: int, store: Path):
+    """`etasl serve` in a process of its own, up and answering; killed on the way out if still running."""
     command = [sys.executable, "-m", "etasl.cli", "serve", "--listen", endpoint(port), "--store", str(store)]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         _wait_for_service(port)
+        yield process
+    finally:
+        if process.poll() is None:
+            process.kill()
+
+
+def test_killing_the_service_loses_no_accepted_upload(tmp_path):
+    port, store = free_port(), tmp_path / "store"
+    with serve_process(port, store) as process:
         with EtaslClient(client_network(port)) as c:
             for i in range(3):
                 c.upload_document(f"ctx{i}", timed_events_context(), settings={"rate": 50 + i})
         process.send_signal(signal.SIGKILL)
         process.wait(10)
-    finally:
-        if process.poll() is None:
-            process.kill()
     with running_service(store) as restarted:
         with EtaslClient(restarted.network) as c:
             wait_for(lambda: len(c.contexts()) == 3)
@@ -282,19 +290,13 @@ def _wait_for_service(port):
 
 def test_sigterm_stops_the_service_cleanly_and_stores_where_it_was(tmp_path):
     port, store = free_port(), tmp_path / "store"
-    command = [sys.executable, "-m", "etasl.cli", "serve", "--listen", endpoint(port), "--store", str(store)]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        _wait_for_service(port)
+    with serve_process(port, store) as process:
         with EtaslClient(client_network(port)) as c:
             c.upload_document("demo", positioning_context())
             c.activate("demo", "+global.going_to_pos1")
             wait_for(lambda: c.status("demo")["tick"] > 10)
         process.send_signal(signal.SIGTERM)
         output, _ = process.communicate(timeout=30)
-    finally:
-        if process.poll() is None:
-            process.kill()
     assert process.returncode == 0
     assert "stopped (1 context(s) stored)" in output
     state = json.loads((store / "contexts" / "demo" / "state.json").read_text())
