@@ -82,6 +82,13 @@ def test_a_bad_model_file_is_refused_naming_the_field(change, message):
         loads_model("{", "m")
 
 
+def test_a_model_file_that_is_not_text_is_refused(tmp_path):
+    path = tmp_path / "m.pbd.json"
+    path.write_bytes(b"\xff\xfe{}")
+    with pytest.raises(SpecError, match=r"m.pbd.json: not UTF-8 text"):
+        read_model(path)
+
+
 def test_bad_csv_demonstrations_are_refused_with_file_and_line(tmp_path):
     path = tmp_path / "d.csv"
     path.write_text("time,x\n0,1\n0.1,oops\n")

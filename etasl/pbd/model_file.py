@@ -52,9 +52,11 @@ def read_model(path: str | Path) -> TrajectoryModel:
         size = path.stat().st_size
         if size > MAX_BYTES:
             raise SpecError(f"{path}: a model file of {size} bytes is larger than {MAX_BYTES} bytes")
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as error:
         raise SpecError(f"{path}: cannot be read: {error.strerror}") from None
+    except UnicodeDecodeError as error:
+        raise SpecError(f"{path}: not UTF-8 text ({error.reason} at byte {error.start})") from None
     return loads_model(text, str(path))
 
 
