@@ -148,8 +148,7 @@ def simulate(ctx: Context, duration: float, dt: float, settings: ControllerSetti
     steps = int(round(duration / dt))
     for k in range(steps + 1):
         state = [controller.time] + list(robot.q) + [controller.value_of(n) for n in controller.feature_names]
-        if coordinator is not None:
-            trace.fsm_state.append(coordinator.active_leaf)
+        _record_fsm_state(trace, coordinator)
         if before_tick:
             before_tick(controller)
         result = tick(dt)
@@ -171,7 +170,7 @@ def simulate(ctx: Context, duration: float, dt: float, settings: ControllerSetti
     if robot.clamped:
         trace.warnings.append(f"the joint velocities of {robot.clamped} tick(s) were beyond the robot's velocity "
                               "limits and were scaled down at the robot (the QP should have bounded them)")
-    if coordinator is not None and trace.error is None and trace.fsm_state[-1:] != [coordinator.active_leaf]:
+    if coordinator is not None and trace.error is None and (trace.fsm_state or [])[-1:] != [coordinator.active_leaf]:
         _final_row(trace, controller, robot, coordinator, outputs)
     return trace
 
@@ -183,7 +182,12 @@ def _final_row(trace: Trace, controller: TaskController, robot: SimulatedRobot, 
     trace.rows.append(state + [values[n] for n in outputs])
     trace.events.append("")
     trace.keep(values, np.zeros(len(robot.q)))  # the run is over: the robot is at rest
-    trace.fsm_state.append(coordinator.active_leaf)
+    _record_fsm_state(trace, coordinator)
+
+
+def _record_fsm_state(trace: Trace, coordinator: Coordination | None) -> None:
+    if coordinator is not None and trace.fsm_state is not None:
+        trace.fsm_state.append(coordinator.active_leaf)
 
 
 def initialization_warning(result: InitializationResult) -> str:
