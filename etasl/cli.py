@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import threading
 from importlib import metadata
 
 from .errors import EtaslError
@@ -12,6 +14,7 @@ from .errors import EtaslError
 COMMANDS_GROUP = "etasl.commands"
 COMMAND_ORDER = ("fsm", "serve", "clients", "estimators")  # the order of the help text
 RERUN_RATE = 200.0  # samples a simulated second at most, with --rerun
+SHUTDOWN_S = 5.0  # after Ctrl-C, a --rerun web run ends within this
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -57,14 +60,33 @@ def _run_simulation(args: argparse.Namespace) -> int:
           + (f"; {coordination.summary()}" if coordination else ""))
     if trace.error:
         print(f"error: {trace.error}", file=sys.stderr)
+    code = 1 if trace.error else 0
     if view is not None:
-        from .dashboard import keep_serving
+        _serve_then_close(view.dashboard, args.rerun_linger, code)
+    return code
 
-        try:
-            keep_serving(view.dashboard, args.rerun_linger, lambda line: print(line, flush=True))
-        finally:
-            view.dashboard.close()
-    return 1 if trace.error else 0
+
+def _serve_then_close(dashboard, linger: float | None, code: int) -> None:
+    """Serves a web target's data until Ctrl-C (or ``linger`` seconds), then ends the process within
+    SHUTDOWN_S even when Rerun's web server holds on to an open connection (rerun-io/rerun#1843)."""
+    from .dashboard import keep_serving
+
+    try:
+        keep_serving(dashboard, linger, lambda line: print(line, flush=True))
+    finally:
+        _exit_anyway_after(SHUTDOWN_S, code)
+        dashboard.close()
+
+
+def _exit_anyway_after(seconds: float, code: int) -> None:
+    def leave() -> None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+    timer = threading.Timer(seconds, leave)
+    timer.daemon = True  # it runs on through the interpreter's exit, where the hold happens
+    timer.start()
 
 
 def _rerun_view(args: argparse.Namespace):

@@ -313,9 +313,9 @@ def keep_serving(dashboard: Dashboard, seconds: float | None, say: Callable[[str
     spawned or connected viewer has the data, a file is written."""
     if dashboard.target.split()[:1] != ["web"]:
         return
-    say(f"serving {dashboard.address} " + ("until Ctrl-C" if seconds is None else f"for {seconds:g} s"))
     deadline = None if seconds is None else time.monotonic() + seconds
     try:
+        say(f"serving {dashboard.address} " + ("until Ctrl-C" if seconds is None else f"for {seconds:g} s"))
         while deadline is None or time.monotonic() < deadline:
             time.sleep(0.2 if deadline is None else max(0.0, min(0.2, deadline - time.monotonic())))
     except KeyboardInterrupt:

@@ -107,12 +107,12 @@ if args["start"] == "simulate":
     result = browse(url[1], args["rows"], args["view"], args["shot"]) if url else {}
     process.send_signal(signal.SIGINT)
     try:
-        out, err = process.communicate(timeout=20)
+        out, err = process.communicate(timeout=30)  # ends within etasl.cli.SHUTDOWN_S of the Ctrl-C
         code = process.returncode
-    except subprocess.TimeoutExpired:  # the web server's shutdown can outwait a loaded machine
+    except subprocess.TimeoutExpired:
         process.kill()
         out, err = process.communicate()
-        code = "killed after Ctrl-C"
+        code = "still running 30 s after Ctrl-C"
     result.update(printed=first + out, err=err, code=code, url=url[1] if url else None)
 else:
     from etasl.clients.client import EtaslClient
@@ -173,7 +173,7 @@ def test_simulate_rerun_web_shows_the_robot_and_time_series_in_a_browser(tmp_pat
     assert result["page_errors"] == []
     assert_not_blank(shot)
     assert "simulated 51 ticks" in result["printed"] and "until Ctrl-C" in result["printed"]
-    assert result["code"] in (0, "killed after Ctrl-C"), result["err"]  # Ctrl-C ends the serving (see the note)
+    assert result["code"] == 0, result["err"]  # Ctrl-C ends the serving and the process
 
 
 def test_serve_rerun_web_shows_a_context_in_a_browser(tmp_path):

@@ -4,6 +4,8 @@ target in a browser: tests/test_rerun_web.py."""
 
 import csv
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -200,3 +202,10 @@ def test_only_a_web_target_goes_on_serving_after_the_run():
     assert said == []
     keep_serving(SimpleNamespace(target="web 19090 19876", address="the web viewer at URL"), 0.1, said.append)
     assert said == ["serving the web viewer at URL for 0.1 s"]
+
+
+def test_a_web_run_ends_even_when_its_server_holds_the_exit():
+    # after Ctrl-C, a --rerun web run leaves within SHUTDOWN_S with its own exit code, whatever holds it
+    held = "import time, etasl.cli as cli; cli._exit_anyway_after(0.2, 3); time.sleep(60)"
+    done = subprocess.run([sys.executable, "-c", held], capture_output=True, timeout=30)
+    assert done.returncode == 3
