@@ -145,14 +145,15 @@ def run_calibrate(args: argparse.Namespace) -> int:
     if bar:
         bar.close()
     _print_summary(spec, data, result, args)
+    code = 0 if result.converged else 1
     if args.rerun is not None:
-        _show_in_rerun(spec, data, result, args)
-    return 0 if result.converged else 1
+        _show_in_rerun(spec, data, result, args, code)
+    return code
 
 
-def _show_in_rerun(spec, data, result, args: argparse.Namespace) -> None:
+def _show_in_rerun(spec, data, result, args: argparse.Namespace, code: int) -> None:
     """``--rerun``: each measurement against the model's prediction at the estimate (z - residual)."""
-    from etasl.dashboard import MeasurementSeries, keep_serving, rerun_target, show_measurements
+    from etasl.dashboard import MeasurementSeries, rerun_target, serve_then_close, show_measurements
 
     series = [MeasurementSeries(name, spec.measurement(name).columns, r.rows, data.time[r.rows],
                                 data.values[name][r.rows], data.values[name][r.rows] - r.residuals)
@@ -160,10 +161,7 @@ def _show_in_rerun(spec, data, result, args: argparse.Namespace) -> None:
     dashboard = show_measurements(rerun_target(args.rerun), spec.name, series,
                                   {n: (result.estimates[n], result.stds[n]) for n in result.names})
     print(f"Rerun: {dashboard.address}", flush=True)
-    try:
-        keep_serving(dashboard, None, lambda line: print(line, flush=True))
-    finally:
-        dashboard.close()
+    serve_then_close(dashboard, None, code)
 
 
 def _calibrate_online(spec, data, args: argparse.Namespace, bar) -> int:

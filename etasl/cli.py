@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import threading
 from importlib import metadata
 
 from .errors import EtaslError
@@ -14,7 +12,6 @@ from .errors import EtaslError
 COMMANDS_GROUP = "etasl.commands"
 COMMAND_ORDER = ("fsm", "serve", "clients", "estimators")  # the order of the help text
 RERUN_RATE = 200.0  # samples a simulated second at most, with --rerun
-SHUTDOWN_S = 5.0  # after Ctrl-C, a --rerun web run ends within this
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -62,31 +59,10 @@ def _run_simulation(args: argparse.Namespace) -> int:
         print(f"error: {trace.error}", file=sys.stderr)
     code = 1 if trace.error else 0
     if view is not None:
-        _serve_then_close(view.dashboard, args.rerun_linger, code)
+        from .dashboard import serve_then_close
+
+        serve_then_close(view.dashboard, args.rerun_linger, code)
     return code
-
-
-def _serve_then_close(dashboard, linger: float | None, code: int) -> None:
-    """Serves a web target's data until Ctrl-C (or ``linger`` seconds), then ends the process within
-    SHUTDOWN_S even when Rerun's web server holds on to an open connection (rerun-io/rerun#1843)."""
-    from .dashboard import keep_serving
-
-    try:
-        keep_serving(dashboard, linger, lambda line: print(line, flush=True))
-    finally:
-        _exit_anyway_after(SHUTDOWN_S, code)
-        dashboard.close()
-
-
-def _exit_anyway_after(seconds: float, code: int) -> None:
-    def leave() -> None:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
-
-    timer = threading.Timer(seconds, leave)
-    timer.daemon = True  # it runs on through the interpreter's exit, where the hold happens
-    timer.start()
 
 
 def _rerun_view(args: argparse.Namespace):

@@ -38,6 +38,7 @@ at the estimate (:func:`show_measurements`).
 from __future__ import annotations
 
 import os
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -53,6 +54,7 @@ DEFAULT_GRPC = "rerun+http://127.0.0.1:9876/proxy"
 DEFAULT_WEB_PORT, DEFAULT_GRPC_PORT = 9090, 9876
 TARGETS = "spawn, web [PORT [GRPC_PORT]], grpc [URL] or FILE.rrd"  # the target forms, for error messages
 TRAIL = 2000  # points kept of an output's path
+SHUTDOWN_S = 5.0  # after Ctrl-C, a web target's process ends within this
 
 
 @dataclass
@@ -307,19 +309,44 @@ def show_measurements(target: str, title: str, series: list[MeasurementSeries],
     return dashboard
 
 
-def keep_serving(dashboard: Dashboard, seconds: float | None, say: Callable[[str], None] = print) -> None:
+def keep_serving(dashboard: Dashboard, seconds: float | None, say: Callable[[str], None] = print) -> bool:
     """After a run, a ``web`` target goes on serving the data (its gRPC server holds them; the browser
     holds no copy to reload from) for ``seconds`` (None: until Ctrl-C). Other targets return at once: a
-    spawned or connected viewer has the data, a file is written."""
+    spawned or connected viewer has the data, a file is written. True when Ctrl-C ended the serving."""
     if dashboard.target.split()[:1] != ["web"]:
-        return
+        return False
     deadline = None if seconds is None else time.monotonic() + seconds
     try:
         say(f"serving {dashboard.address} " + ("until Ctrl-C" if seconds is None else f"for {seconds:g} s"))
         while deadline is None or time.monotonic() < deadline:
             time.sleep(0.2 if deadline is None else max(0.0, min(0.2, deadline - time.monotonic())))
     except KeyboardInterrupt:
-        pass
+        return True
+    return False
+
+
+def serve_then_close(dashboard: Dashboard, seconds: float | None, code: int) -> None:
+    """:func:`keep_serving`, then :meth:`Dashboard.close`. After a Ctrl-C the process ends within
+    SHUTDOWN_S with exit status ``code``, even when Rerun's web server holds on to a connection at the
+    interpreter's exit (rerun-io/rerun#1843)."""
+    try:
+        if keep_serving(dashboard, seconds, lambda line: print(line, flush=True)):
+            exit_anyway_after(SHUTDOWN_S, code)
+    finally:
+        dashboard.close()
+
+
+def exit_anyway_after(seconds: float, code: int) -> None:
+    """Ends the process with ``code`` in ``seconds`` unless it has ended by then."""
+
+    def leave() -> None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+    timer = threading.Timer(seconds, leave)
+    timer.daemon = True  # it runs on through the interpreter's exit, where the hold happens
+    timer.start()
 
 
 def _plain(value: Any) -> Any:

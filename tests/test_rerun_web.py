@@ -107,7 +107,7 @@ if args["start"] == "simulate":
     result = browse(url[1], args["rows"], args["view"], args["shot"]) if url else {}
     process.send_signal(signal.SIGINT)
     try:
-        out, err = process.communicate(timeout=30)  # ends within etasl.cli.SHUTDOWN_S of the Ctrl-C
+        out, err = process.communicate(timeout=30)  # ends within etasl.dashboard.SHUTDOWN_S of the Ctrl-C
         code = process.returncode
     except subprocess.TimeoutExpired:
         process.kill()

@@ -197,15 +197,15 @@ def test_only_a_web_target_goes_on_serving_after_the_run():
     from etasl.dashboard import keep_serving
 
     said = []
-    keep_serving(SimpleNamespace(target="run.rrd", address="run.rrd"), None, said.append)  # returns at once
-    keep_serving(SimpleNamespace(target="grpc", address="rerun+http://127.0.0.1:9876/proxy"), None, said.append)
+    assert not keep_serving(SimpleNamespace(target="run.rrd", address="run.rrd"), None, said.append)  # at once
+    assert not keep_serving(SimpleNamespace(target="grpc", address="rerun+http://127.0.0.1:9876/proxy"), None, said.append)
     assert said == []
-    keep_serving(SimpleNamespace(target="web 19090 19876", address="the web viewer at URL"), 0.1, said.append)
+    assert not keep_serving(SimpleNamespace(target="web 19090 19876", address="the web viewer at URL"), 0.1, said.append)
     assert said == ["serving the web viewer at URL for 0.1 s"]
 
 
 def test_a_web_run_ends_even_when_its_server_holds_the_exit():
     # after Ctrl-C, a --rerun web run leaves within SHUTDOWN_S with its own exit code, whatever holds it
-    held = "import time, etasl.cli as cli; cli._exit_anyway_after(0.2, 3); time.sleep(60)"
+    held = "import time, etasl.dashboard as d; d.exit_anyway_after(0.2, 3); time.sleep(60)"
     done = subprocess.run([sys.executable, "-c", held], capture_output=True, timeout=30)
     assert done.returncode == 3
