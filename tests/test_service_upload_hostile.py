@@ -290,7 +290,7 @@ def test_a_closed_standard_output_costs_one_line_on_standard_error_and_no_failed
     finally:
         if process.poll() is None:
             process.kill()
-    assert process.returncode == 0
+    assert process.returncode == 0, errors[-3000:]
     assert "Traceback" not in errors and "BrokenPipe" not in errors
     assert errors.count("standard output is closed") == 1
     assert "context b: created" in errors and "etasl service: stopped" in errors
