@@ -1,21 +1,28 @@
-"""The laser-sensor calibration (the seed's second example) as a batch problem of 1,000 to 100,000
-measurements: etasl's GTSAM batch smoother against scipy.optimize.least_squares on the same problem.
+"""Calibration as a batch problem of 1,000 to 1,000,000 measurements: etasl's batch smoother against
+scipy.optimize.least_squares on the same problem, for the seed's two examples.
 
-    .venv/bin/python benchmarks/calibration.py [--sizes 1000 10000 100000] [--joint-max 1000] [--out FILE]
+    .venv/bin/python benchmarks/calibration.py [--example laser|table] [--sizes 1000 10000 100000]
+                                               [--joint-max 1000] [--no-scipy] [--out FILE]
 
-All solve the same maximum a posteriori problem (9 uncertainty variables u, 7 uncertainty feature
-variables w_k per measurement, the same whitened residuals, the same CasADi Jacobians, the same start:
-the prior and the per-row feature initialization):
+* laser: the laser-sensor calibration (9 uncertainty variables, 7 uncertainty feature variables per
+  measurement, uncertain robot positions; examples/estimators/calibration.py);
+* table: the table's height and two angles (3 uncertainty variables, 1 feature variable per
+  measurement; examples/estimators/table.py).
 
-* etasl: Gauss-Newton on GTSAM (features eliminated per row, see etasl.estimators.batch);
+All solve the same maximum a posteriori problem (the same whitened residuals, the same CasADi
+Jacobians, the same start: the prior and the per-row feature initialization):
+
+* etasl: Gauss-Newton (features eliminated per row, see etasl.estimators.batch); its time includes
+  the native build of the model (from 5,000 rows on), not the model's compilation;
 * scipy, reduced: least_squares "lm" on u alone; for each u the features are solved per row and the
   Jacobian is the projected one, (I - A_w pinv(A_w)) A_u (variable projection: the same optimum);
 * scipy, joint: least_squares "trf" on (u, w_1..w_N) with the sparse Jacobian and the LSMR solver
   (capped at JOINT_EVALUATIONS evaluations; the near-hard constraint rows make LSMR crawl).
 
 Reported: seconds, iterations or evaluations, final cost, the largest difference of the estimates in
-standard deviations, and the time ratios. Targets: <= 1 s for 1,000 measurements, linear growth
-(<= 10 s for 10,000).
+standard deviations, the time ratios and the process's peak resident memory after etasl's solve.
+Targets: the table at 100,000 rows and the laser at 10,000 rows in <= 1 s each, memory at 1,000,000
+table rows <= 2 GB, time linear in the rows.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ import argparse
 import datetime
 import importlib.util
 import json
+import resource
 import time
 from pathlib import Path
 
@@ -36,16 +44,21 @@ from etasl.estimators.features import solve_features, whiten_jacobian, whitened
 from etasl.estimators.simulate import simulate_measurements
 
 ROOT = Path(__file__).resolve().parents[1]
-TARGETS = {"seconds_1000": 1.0, "seconds_10000": 10.0}
+TARGETS = {"table_seconds_100000": 1.0, "laser_seconds_10000": 1.0, "table_peak_mb_1000000": 2048}
 JOINT_EVALUATIONS = 30
 
 
-def _calibration_example():
-    spec = importlib.util.spec_from_file_location("estimators_example_calibration",
-                                                  ROOT / "examples" / "estimators" / "calibration.py")
+EXAMPLES = {"laser": ("calibration.py", lambda module: module.calibration_model(Context())["e"]),
+            "table": ("table.py", lambda module: module.table_model(Context()))}
+
+
+def _example(name: str):
+    """The example's module and a function making its estimator spec."""
+    file, make_spec = EXAMPLES[name]
+    spec = importlib.util.spec_from_file_location(f"estimators_example_{name}", ROOT / "examples" / "estimators" / file)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    return module
+    return module, lambda: make_spec(module)
 
 
 class ScipyProblem:
@@ -119,13 +132,14 @@ class ReducedScipyProblem:
         j = self.joint
         _, ju, jw = j.model.evaluate(u, self._features(u), j.Q, j.T)
         a_u, a_w = whiten_jacobian(j.model, ju, j.P), whiten_jacobian(j.model, jw, j.P)
-        gram = np.einsum("nmi,nmj->nij", a_w, a_w) + 1e-300 * np.eye(a_w.shape[2])
-        projection = np.einsum("nmi,nij->nmj", a_w, np.linalg.solve(gram, np.einsum("nmi,nmk->nik", a_w, a_u)))
+        a_wt = a_w.transpose(0, 2, 1)
+        gram = a_wt @ a_w + 1e-300 * np.eye(a_w.shape[2])
+        projection = a_w @ np.linalg.solve(gram, a_wt @ a_u)
         return np.vstack([(a_u - projection).reshape(-1, j.model.n_u), j.prior_whitening])
 
 
-def measure(n: int, joint: bool, example) -> dict:
-    spec = example.calibration_model(Context())["e"]
+def measure(n: int, joint: bool, scipy: bool, example, make_spec) -> dict:
+    spec = make_spec()
     t_sim = time.perf_counter()
     robot_time, robot = example.robot_poses(n, seed=11)
     simulation = simulate_measurements(spec, robot_time, robot, example.TRUTH, seed=12)
@@ -139,7 +153,10 @@ def measure(n: int, joint: bool, example) -> dict:
            "etasl_cost": result.cost_history[-1], "nis": result.nis, "nis_dof": result.dof,
            "consistent": result.consistent,
            "max_error_in_std": float(np.max(np.abs(result.estimate - [example.TRUTH[k] for k in result.names])
-                                            / result.std))}
+                                            / result.std)),
+           "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)}
+    if not scipy:
+        return row
     problem = ScipyProblem(spec, simulation.data)
     w0 = solve_features(problem.model, spec.initial_value, np.tile(problem.hint, (n, 1)), problem.Q, problem.T,
                         problem.Z, problem.P, max_iterations=6).w
@@ -181,19 +198,23 @@ def _joint(problem: ScipyProblem, w0, result, etasl_s: float) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--example", choices=sorted(EXAMPLES), default="laser")
     parser.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
     parser.add_argument("--joint-max", type=int, default=1000,
                         help="run scipy on the joint problem only up to this many measurements (default 1000)")
-    parser.add_argument("--out", type=Path, default=ROOT / "out" / "calibration_benchmark.json")
+    parser.add_argument("--no-scipy", action="store_true", help="etasl alone (the memory measurement)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="the JSON report (default out/calibration_benchmark_<example>.json)")
     args = parser.parse_args()
-    example = _calibration_example()
+    example, make_spec = _example(args.example)
     rows = []
     for n in args.sizes:
-        row = measure(n, n <= args.joint_max, example)
+        row = measure(n, n <= args.joint_max and not args.no_scipy, not args.no_scipy, example, make_spec)
         rows.append(row)
         print(json.dumps(row), flush=True)
-    report = {"date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
-              "command": ".venv/bin/python benchmarks/calibration.py --sizes " + " ".join(map(str, args.sizes)),
+    command = (f".venv/bin/python benchmarks/calibration.py --example {args.example} --sizes "
+               + " ".join(map(str, args.sizes)) + (" --no-scipy" if args.no_scipy else ""))
+    report = {"date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"), "command": command,
               "targets": TARGETS, "results": rows}
     try:
         from benchstats import machine
@@ -201,23 +222,26 @@ def main() -> None:
         report["machine"] = machine()
     except ImportError:
         pass
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2) + "\n")
+    out = args.out or ROOT / "out" / f"calibration_benchmark_{args.example}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(report, indent=2) + "\n")
     print(_table(rows))
 
 
 def _table(rows: list[dict]) -> str:
     lines = ["| measurements | etasl s (iterations) | scipy lm, reduced s (evaluations) | ratio | "
-             "scipy trf, joint s (evaluations) | ratio | estimates differ (std) |",
-             "|---|---|---|---|---|---|---|"]
+             "scipy trf, joint s (evaluations) | ratio | estimates differ (std) | peak memory MB |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         joint = "-"
         if "scipy_joint_s" in r:
             note = "" if r["scipy_joint_converged"] else ", not converged"
             joint = f"{r['scipy_joint_s']} ({r['scipy_joint_nfev']}{note})"
-        lines.append(f"| {r['measurements']} | {r['etasl_s']} ({r['etasl_iterations']}) | {r['scipy_reduced_s']} "
-                     f"({r['scipy_reduced_nfev']}) | {r['ratio_scipy_reduced_to_etasl']} | {joint} | "
-                     f"{r.get('ratio_scipy_joint_to_etasl', '-')} | {r['scipy_reduced_minus_etasl_in_std']:.2g} |")
+        reduced = (f"{r['scipy_reduced_s']} ({r['scipy_reduced_nfev']}) | {r['ratio_scipy_reduced_to_etasl']}"
+                   if "scipy_reduced_s" in r else "- | -")
+        differ = f"{r['scipy_reduced_minus_etasl_in_std']:.2g}" if "scipy_reduced_s" in r else "-"
+        lines.append(f"| {r['measurements']} | {r['etasl_s']} ({r['etasl_iterations']}) | {reduced} | {joint} | "
+                     f"{r.get('ratio_scipy_joint_to_etasl', '-')} | {differ} | {r['peak_rss_mb']} |")
     return "\n".join(lines)
 
 

@@ -15,13 +15,15 @@ FEATURE_PRIOR_SCALE x max(1, |hint|): the seed's "very large variance" of uncert
 variables, it only keeps the linear systems regular).
 
 Gauss-Newton with a backtracking line search: each iteration evaluates all residuals and Jacobians
-with one mapped CasADi call (exact derivatives of the expression graphs), builds one GTSAM
-JacobianFactor per data row, per process step and for the prior (GTSAM's C++ nonlinear optimizers
-are not used: with Python factors they scale quadratically with the number of factors), eliminates
-the GaussianFactorGraph with the features first and the u_s in time order, and steps along the
-solution. The last conditionals of the Bayes net give the marginal covariance of u at the last
-sample time; for a process model the covariances along the time steps follow backwards from
-p(u_s | u_{s+1}): Sigma_s = R^-1 R^-T + G Sigma_{s+1} G^T with G = -R^-1 S.
+with one mapped CasADi call per block of rows (exact derivatives of the expression graphs; native
+code from 5,000 rows on), eliminates the features of each row by QR, then solves for the u states
+and steps along the solution. A constant u takes the eliminated rows' normal equations in numpy.
+With a process model, each data row, process step and the prior is a GTSAM JacobianFactor and the
+GaussianFactorGraph is eliminated with the features first and the u_s in time order (GTSAM's C++
+nonlinear optimizers are not used: with Python factors they scale quadratically with the number of
+factors); the last conditionals of the Bayes net give the marginal covariance of u at the last
+sample time, and the covariances along the time steps follow backwards from p(u_s | u_{s+1}):
+Sigma_s = R^-1 R^-T + G Sigma_{s+1} G^T with G = -R^-1 S.
 
 Consistency: the minimum of the cost is the sum of the normalized innovations squared of a
 sequential filter, chi-square distributed with (rows - parameters + tr(Sigma_0 P0^-1) + p)
@@ -49,6 +51,7 @@ from .model import CompiledModel, compile_model, process_noise_sqrt_inv
 from .spec import EstimatorSpec
 
 FEATURE_PRIOR_SCALE = 1e3
+NATIVE_ROWS = 5000  # from this many data rows on, the model is evaluated as native code (its build: ~0.15 s)
 Progress = Callable[[float, str], None]
 
 
@@ -291,13 +294,50 @@ class _Step:
 
 
 def _eliminate(problem: "_Problem", lin: _Linearization) -> _Step:
-    """Solves the Gauss-Newton step on GTSAM: the features are eliminated block by block.
+    """Solves the Gauss-Newton step: the features are eliminated row by row, then the u states.
 
-    Each block of rows is a GaussianFactorGraph whose feature variables are eliminated by QR
-    (eliminatePartialSequential with EliminateQR: no squaring of the near-hard rows), leaving factors
-    on the u states; the features follow by back-substitution given the u step. (One graph over all
-    rows gives the same result, but GTSAM's bookkeeping of a variable that every row touches grows
-    quadratically with the number of rows.) The u states: see :func:`_solve_constant` and
+    A constant u (one state for all rows) is solved in numpy (:func:`_eliminate_constant`): its
+    rows need no graph, and GTSAM's cost per factor made from Python (about 10 µs) is many times the
+    arithmetic of a row. A process model's chain of u states goes through GTSAM
+    (:func:`_eliminate_chain`).
+    """
+    if problem.S == 1:
+        return _eliminate_constant(problem, lin)
+    return _eliminate_chain(problem, lin)
+
+
+def _eliminate_constant(problem: "_Problem", lin: _Linearization) -> _Step:
+    """The features of each row eliminated by a batched Householder QR of their columns (A_w = Q R):
+    the rows' part orthogonal to A_w, (I - Q Q^T)(A_u, b), is what they tell about u, without
+    squaring the near-hard rows first. Their normal equations on u give the step
+    (:func:`_solve_constant`); each row's feature step follows from R dw = Q^T (b - A_u du)."""
+    n_u, n_w = problem.model.n_u, problem.model.n_w
+    information, eta = np.zeros((n_u, n_u)), np.zeros(n_u)
+    eliminated = []
+    for block in lin.blocks:
+        a_u, b = block.a_u, block.b[:, :, None]
+        if n_w:
+            q, r = np.linalg.qr(block.a_w)
+            qt = q.transpose(0, 2, 1)
+            qa, qb = qt @ a_u, qt @ b
+            a_u, b = a_u - q @ qa, b - q @ qb
+            eliminated.append((block.rows, r, qa, qb))
+        rows = a_u.reshape(-1, n_u)  # (batched products and one BLAS product: einsum is far slower here)
+        information += rows.T @ rows
+        eta += rows.T @ b.reshape(-1)
+    dU, covariances = _solve_constant(problem, lin, information, eta)
+    dW = np.zeros((problem.N, n_w))
+    for rows, r, qa, qb in eliminated:
+        dW[rows] = np.linalg.solve(r, qb - qa @ dU[0][:, None])[:, :, 0]
+    return _Step(dU, dW, covariances, information)
+
+
+def _eliminate_chain(problem: "_Problem", lin: _Linearization) -> _Step:
+    """The step of a process model on GTSAM: each block of rows is a GaussianFactorGraph whose feature
+    variables are eliminated by QR (eliminatePartialSequential with EliminateQR: no squaring of the
+    near-hard rows), leaving factors on the u states; the features follow by back-substitution given
+    the u step. (One graph over all rows gives the same result, but GTSAM's bookkeeping of a variable
+    that many rows touch grows quadratically with the number of rows.) The u states: see
     :func:`_solve_chain`.
     """
     n_u, n_w, S = problem.model.n_u, problem.model.n_w, problem.S
@@ -328,10 +368,7 @@ def _eliminate(problem: "_Problem", lin: _Linearization) -> _Step:
         top.push_back(gtsam.JacobianFactor(s, lin.process_prev[s], s + 1, problem.process_whitening[s],
                                            lin.process_b[s], unit_u))
     information = _data_information(problem, top)
-    if S == 1:
-        dU, covariances = _solve_constant(problem, top, lin, information)
-    else:
-        dU, covariances = _solve_chain(problem, top, lin)
+    dU, covariances = _solve_chain(problem, top, lin)
     du = gtsam.VectorValues()
     for s in range(S):
         du.insert(s, dU[s])
@@ -341,8 +378,8 @@ def _eliminate(problem: "_Problem", lin: _Linearization) -> _Step:
     return _Step(dU, dW, covariances, information)
 
 
-def _solve_constant(problem: "_Problem", top: gtsam.GaussianFactorGraph, lin: _Linearization,
-                    information: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _solve_constant(problem: "_Problem", lin: _Linearization, information: np.ndarray,
+                    eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The step of a constant u in the prior-whitened coordinates y = L^-1 delta (P0 = L L^T).
 
     With the data's quadratic 1/2 d^T I_d d - eta^T d and M = L^T I_d L = V Lambda V^T, the step
@@ -352,7 +389,6 @@ def _solve_constant(problem: "_Problem", top: gtsam.GaussianFactorGraph, lin: _L
     the covariance is the prior's, instead of following noise.
     """
     lower = problem.prior_lower
-    eta = np.asarray(top.hessian()[1]).reshape(-1) if top.size() else np.zeros(problem.model.n_u)
     values, vectors = np.linalg.eigh(0.5 * (lower.T @ information @ lower + (lower.T @ information @ lower).T))
     unobservable = observability.unobservable_mask(values)
     values = np.where(unobservable, 0.0, values)
@@ -404,7 +440,10 @@ def smooth(spec: EstimatorSpec, data: MeasurementData, settings: BatchSettings |
 
     started = _time.perf_counter()
     settings = settings or BatchSettings()
-    problem = _Problem(model_of(spec), data)
+    model = model_of(spec)
+    if data.n >= NATIVE_ROWS:
+        model.use_native_code()
+    problem = _Problem(model, data)
     report = progress or (lambda fraction, message: None)
     U = np.tile(spec.initial_value, (problem.S, 1))
     W = _initial_features(problem, U)

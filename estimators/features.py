@@ -17,10 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import CompiledModel
+from .model import CHUNK, CompiledModel
 
 RANK_RTOL = 1e-9
-CHUNK = 2048  # rows solved together
 
 
 @dataclass
@@ -58,11 +57,11 @@ def gauss_newton_step(a: np.ndarray, r: np.ndarray) -> np.ndarray:
     n, _, n_w = a.shape
     if n_w == 0:
         return np.zeros((n, 0))
-    gram = np.einsum("nmi,nmj->nij", a, a)
+    at = a.transpose(0, 2, 1)
+    gram = at @ a
     scale = np.max(np.einsum("nii->ni", gram), axis=1, initial=0.0)
     gram += (1e-13 * scale + 1e-300)[:, None, None] * np.eye(n_w)
-    gradient = np.einsum("nmi,nm->ni", a, r)
-    return -np.linalg.solve(gram, gradient[:, :, None])[:, :, 0]
+    return -np.linalg.solve(gram, at @ r[:, :, None])[:, :, 0]
 
 
 def ranks(a: np.ndarray) -> np.ndarray:

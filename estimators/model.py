@@ -27,8 +27,10 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from etasl.errors import ControllerError
 from etasl.expr.evaluate import expand_aux
 from etasl.expr.types import merge_aux
+from etasl.solver.native import build_native
 
 from . import geometry
 from .spec import EstimatorSpec, Measurement, measurement_rows
@@ -36,6 +38,7 @@ from .spec import EstimatorSpec, Measurement, measurement_rows
 HARD_RATIO = 1e-3
 FALLBACK_HARD_STD = 1e-6
 SMALL_CALL = 64  # calls with up to this many rows reuse their buffers
+CHUNK = 2048  # rows evaluated (and solved) together: cache-sized work
 PROCESS_FLOOR_RATIO = 1e-6  # near-hard floor of a process row, relative to the prior standard deviation
 
 
@@ -65,6 +68,21 @@ class CompiledModel:
     sigma_hard: float
     _maps: dict[tuple[str, int], ca.Function] = field(default_factory=dict)
     _callers: threading.local = field(default_factory=threading.local)
+    _native: ca.Function | None = None  # the function mapped over CHUNK rows, as native code
+    _native_lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def use_native_code(self) -> bool:
+        """Evaluates calls of up to CHUNK rows from now on through C code generated from the function
+        mapped over CHUNK rows (shorter calls are padded): a build of about 0.15 s that makes the
+        batch smoother's calls 5-8x faster. False, and the virtual machine stays, where no build is
+        possible."""
+        with self._native_lock:
+            if self._native is None:
+                try:
+                    self._native = build_native(self.function.map(CHUNK, "serial"))
+                except ControllerError:
+                    return False
+            return True
 
     @functools.cached_property
     def diagonal_whitening(self) -> np.ndarray | None:
@@ -107,6 +125,27 @@ class CompiledModel:
             base = {"full": self.function, "values": self.values_only, "process": self.process_function}[kind]
             self._maps[key] = base if n == 1 else base.map(n, "serial")
         return self._maps[key]
+
+    def _call_native(self, args: list[np.ndarray], shapes: list[tuple[int, ...]]) -> list[np.ndarray]:
+        """The native function's call on the rows of ``args`` (padded to CHUNK rows), through a buffer
+        and arrays made once per thread."""
+        assert self._native is not None
+        caller = getattr(self._callers, "native", None)
+        if caller is None:
+            buffer, call = self._native.buffer()
+            inputs = [np.zeros((CHUNK, a.shape[1])) for a in args]
+            outputs = [np.zeros((CHUNK, *shape[1:])) for shape in shapes]
+            for i, a in enumerate(inputs):
+                buffer.set_arg(i, memoryview(a))
+            for i, r in enumerate(outputs):
+                buffer.set_res(i, memoryview(r))
+            caller = self._callers.native = (buffer, call, inputs, outputs)
+        _, call, inputs, outputs = caller
+        n = args[0].shape[0]
+        for target, a in zip(inputs, args):
+            target[:n] = a
+        call()
+        return [r[:n].copy() for r in outputs]
 
     def _call(self, kind: str, args: list[np.ndarray], shapes: list[tuple[int, ...]]) -> list[np.ndarray]:
         """One call of the mapped function through CasADi's buffer interface.
@@ -158,9 +197,15 @@ class CompiledModel:
                 np.asarray(W, dtype=float).reshape(n, self.n_w), np.asarray(Q, dtype=float).reshape(n, self.n_q),
                 np.asarray(T, dtype=float).reshape(n, 1),
                 np.zeros((n, m)) if Z is None else np.asarray(Z, dtype=float).reshape(n, m)]
-        if not jacobians:
-            return tuple(self._call("values", args, [(n, m)]))
-        h, ju, jw = self._call("full", args, [(n, m), (n, self.n_u, m), (n, self.n_w, m)])
+        shapes = [(n, m), (n, self.n_u, m), (n, self.n_w, m)]
+        if self._native is not None and SMALL_CALL < n <= CHUNK:
+            h, ju, jw = self._call_native(args, shapes)
+            if not jacobians:
+                return (h,)
+        elif not jacobians:
+            return tuple(self._call("values", args, shapes[:1]))
+        else:
+            h, ju, jw = self._call("full", args, shapes)
         return h, ju.transpose(0, 2, 1), jw.transpose(0, 2, 1)
 
     def process(self, U: np.ndarray, Q: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

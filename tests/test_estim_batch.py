@@ -194,3 +194,49 @@ def test_the_optimum_is_the_one_scipy_finds_on_the_same_residuals():
     x0 = np.concatenate([spec.initial_value, result.features[:, 0]])
     solution = least_squares(residuals, x0, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
     np.testing.assert_allclose(solution.x[:3], result.estimate, atol=1e-3 * result.std.min())
+
+
+@pytest.mark.parametrize("rows", [10, 100, 2048])
+def test_native_code_evaluates_as_the_virtual_machine(rows):
+    from etasl.estimators.model import compile_model
+
+    spec = CALIBRATION.calibration_model(Context())["e"]
+    vm, native = compile_model(spec), compile_model(spec)
+    assert native.use_native_code()
+    rng = np.random.default_rng(rows)
+    args = (rng.normal(size=(rows, vm.n_u)), rng.normal(size=(rows, vm.n_w)), rng.normal(size=(rows, vm.n_q)),
+            rng.normal(size=rows))
+    z = rng.normal(size=(rows, vm.m))
+    for jacobians in (True, False):
+        expected, got = vm.evaluate(*args, jacobians=jacobians, Z=z), native.evaluate(*args, jacobians=jacobians, Z=z)
+        assert len(got) == len(expected)
+        for e, g in zip(expected, got):
+            np.testing.assert_allclose(g, e, rtol=1e-12, atol=1e-12)
+
+
+def test_the_constant_u_step_is_the_one_gtsam_finds_by_eliminating_the_factor_graph():
+    from etasl.estimators import batch
+
+    spec = TABLE.table_model(Context(), meas_acc=1e-6)
+    time, robot = TABLE.robot_poses(3000, seed=5)
+    data = simulate_measurements(spec, time, robot, TABLE.TRUTH, seed=5).data
+    problem = batch._Problem(model_of(spec), data)
+    U = np.tile(spec.initial_value, (1, 1))
+    lin = problem.linearize(U, batch._initial_features(problem, U))
+    ours, gtsam_step = batch._eliminate_constant(problem, lin), batch._eliminate_chain(problem, lin)
+    np.testing.assert_allclose(ours.dU, gtsam_step.dU, rtol=1e-7)
+    np.testing.assert_allclose(ours.dW, gtsam_step.dW, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(ours.covariances, gtsam_step.covariances, rtol=1e-6)
+    np.testing.assert_allclose(ours.information, gtsam_step.information, rtol=1e-7)
+
+
+def test_a_large_calibration_runs_on_native_code_and_covers_the_truth():
+    from etasl.estimators.batch import NATIVE_ROWS
+
+    spec = TABLE.table_model(Context(), meas_acc=1e-6)
+    time, robot = TABLE.robot_poses(NATIVE_ROWS, seed=3)
+    result = smooth(spec, simulate_measurements(spec, time, robot, TABLE.TRUTH, seed=3).data)
+    assert model_of(spec)._native is not None
+    assert result.converged and result.consistent
+    for name, truth in TABLE.TRUTH.items():
+        assert abs(result.estimates[name] - truth) < 4 * result.stds[name]
