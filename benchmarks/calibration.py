@@ -12,9 +12,10 @@ scipy.optimize.least_squares on the same problem, for the seed's two examples.
 All solve the same maximum a posteriori problem (the same whitened residuals, the same CasADi
 Jacobians, the same start: the prior and the per-row feature initialization):
 
-* etasl: Gauss-Newton (features eliminated per row, see etasl.estimators.batch); its time includes
-  the native build of the model (from 5,000 rows on), not the model's compilation;
-* scipy, reduced: least_squares "lm" on u alone; for each u the features are solved per row and the
+* etasl: Gauss-Newton (features eliminated per row, see etasl.estimators.batch); the median of
+  REPEATS solves, and the first, which includes the native build of the model (from 5,000 rows on);
+  the model's compilation is outside the times;
+* scipy, reduced: least_squares "lm" on u alone (the median of REPEATS solves); for each u the features are solved per row and the
   Jacobian is the projected one, (I - A_w pinv(A_w)) A_u (variable projection: the same optimum);
 * scipy, joint: least_squares "trf" on (u, w_1..w_N) with the sparse Jacobian and the LSMR solver
   (capped at JOINT_EVALUATIONS evaluations; the near-hard constraint rows make LSMR crawl).
@@ -46,6 +47,7 @@ from etasl.estimators.simulate import simulate_measurements
 ROOT = Path(__file__).resolve().parents[1]
 TARGETS = {"table_seconds_100000": 1.0, "laser_seconds_10000": 1.0, "table_peak_mb_1000000": 2048}
 JOINT_EVALUATIONS = 30
+REPEATS = 3  # etasl and scipy's reduced problem: the median of three solves (the first has the native build)
 
 
 EXAMPLES = {"laser": ("calibration.py", lambda module: module.calibration_model(Context())["e"]),
@@ -145,10 +147,14 @@ def measure(n: int, joint: bool, scipy: bool, example, make_spec) -> dict:
     simulation = simulate_measurements(spec, robot_time, robot, example.TRUTH, seed=12)
     simulate_s = time.perf_counter() - t_sim
     model_of(spec)  # compile once, outside the timings
-    started = time.perf_counter()
-    result = smooth(spec, simulation.data)
-    etasl_s = time.perf_counter() - started
+    times, result = [], None
+    for _ in range(REPEATS):
+        started = time.perf_counter()
+        result = smooth(spec, simulation.data)
+        times.append(time.perf_counter() - started)
+    etasl_s = float(np.median(times))
     row = {"measurements": n, "simulate_s": round(simulate_s, 3), "etasl_s": round(etasl_s, 3),
+           "etasl_first_s": round(times[0], 3),
            "etasl_iterations": result.iterations, "etasl_converged": result.converged,
            "etasl_cost": result.cost_history[-1], "nis": result.nis, "nis_dof": result.dof,
            "consistent": result.consistent,
@@ -173,10 +179,13 @@ def _difference(u, result) -> float:
 
 def _reduced(problem: ScipyProblem, w0, result, etasl_s: float) -> dict:
     reduced = ReducedScipyProblem(problem, w0)
-    started = time.perf_counter()
-    solution = optimize.least_squares(reduced.residuals, problem.spec.initial_value.copy(), jac=reduced.jacobian,
-                                      method="lm", ftol=1e-12, xtol=1e-12, gtol=1e-12)
-    seconds = time.perf_counter() - started
+    times = []
+    for _ in range(REPEATS):
+        started = time.perf_counter()
+        solution = optimize.least_squares(reduced.residuals, problem.spec.initial_value.copy(), jac=reduced.jacobian,
+                                          method="lm", ftol=1e-12, xtol=1e-12, gtol=1e-12)
+        times.append(time.perf_counter() - started)
+    seconds = float(np.median(times))
     return {"scipy_reduced_s": round(seconds, 3), "scipy_reduced_nfev": int(solution.nfev),
             "scipy_reduced_cost": float(2 * solution.cost),
             "scipy_reduced_minus_etasl_in_std": _difference(solution.x, result),
@@ -229,7 +238,7 @@ def main() -> None:
 
 
 def _table(rows: list[dict]) -> str:
-    lines = ["| measurements | etasl s (iterations) | scipy lm, reduced s (evaluations) | ratio | "
+    lines = ["| measurements | etasl s (iterations; first solve) | scipy lm, reduced s (evaluations) | ratio | "
              "scipy trf, joint s (evaluations) | ratio | estimates differ (std) | peak memory MB |",
              "|---|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -240,7 +249,7 @@ def _table(rows: list[dict]) -> str:
         reduced = (f"{r['scipy_reduced_s']} ({r['scipy_reduced_nfev']}) | {r['ratio_scipy_reduced_to_etasl']}"
                    if "scipy_reduced_s" in r else "- | -")
         differ = f"{r['scipy_reduced_minus_etasl_in_std']:.2g}" if "scipy_reduced_s" in r else "-"
-        lines.append(f"| {r['measurements']} | {r['etasl_s']} ({r['etasl_iterations']}) | {reduced} | {joint} | "
+        lines.append(f"| {r['measurements']} | {r['etasl_s']} ({r['etasl_iterations']}; {r['etasl_first_s']}) | {reduced} | {joint} | "
                      f"{r.get('ratio_scipy_joint_to_etasl', '-')} | {differ} | {r['peak_rss_mb']} |")
     return "\n".join(lines)
 
