@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
@@ -95,5 +96,16 @@ def run_serve(args: argparse.Namespace) -> int:
         for s, handler in previous.items():
             signal.signal(s, handler)
         service.stop()
+    end_without_finalization(0)
     return 0
+
+
+def end_without_finalization(code: int) -> None:
+    """Ends the process now: everything is stored and closed. Zenoh's threads call into Python, and
+    one doing so while the interpreter finalizes aborts the process on Python before 3.14 (PyO3;
+    glibc says "FATAL: exception not rethrown"), so the interpreter does not finalize."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    os._exit(code)
 
