@@ -27,7 +27,8 @@ _NAMES = {
     "Consistency": "ppca", "Gaussian": "ppca", "PPCAModel": "ppca", "Prediction": "ppca",
     "Noise": "noise", "fit_predictive": "predictive",
     "DemonstratedTrajectory": "task", "demonstrated_trajectory": "task", "estimating_hook": "task",
-    "update_posterior": "task",
+    "update_posterior": "task", "Supervisor": "supervisor", "supervise": "supervisor",
+    "TrajectoryMixture": "mixture", "fit_mixture": "mixture",
     "TrajectoryModel": "trajectory",
 }
 

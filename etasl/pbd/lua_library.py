@@ -6,6 +6,10 @@
 progress_weight, progress_K, start_time }`` returns the trajectory (tag ``DemonstratedTrajectory``):
 its fields ``FIELDS`` (read only; ``traj.consistency`` is the supervisor's monitor value) and the methods
 ``at(s)``, ``points(n)``, ``mean(s)``, ``mean_at(s)``.
+
+``TrajectorySupervisor{ context, trajectory, executed, period, probability }`` supervises a trajectory
+in every run of the spec (etasl.pbd.supervisor.supervise): it writes ``traj.consistency`` each period
+and, for a model of two groups, follows the group nearest the executed part.
 """
 
 from __future__ import annotations
@@ -56,11 +60,34 @@ def _demonstrated_trajectory(ctx: Any, f: dict[str, Any]) -> Any:
     return demonstrated_trajectory(ctx, name, read_model(f["model"]), **options)
 
 
+SUPERVISOR_FIELDS = ("context", "trajectory", "executed", "period", "probability")
+SUPERVISOR_HELP = ("  TrajectorySupervisor{ context = ctx, trajectory = traj, executed = the robot's position "
+                   "(a Vector or a list of expressions), period [0.1 s], probability [0.99] }")
+
+
+def _trajectory_supervisor(ctx: Any, f: dict[str, Any]) -> Any:
+    from .supervisor import supervise
+    from .task import DemonstratedTrajectory
+
+    if not isinstance(f["trajectory"], DemonstratedTrajectory):
+        raise SpecError(f"TrajectorySupervisor: field trajectory must be a DemonstratedTrajectory, got "
+                        f"{lua_type(f['trajectory'])}")
+    executed = f["executed"]
+    if lua_type(executed) == "table":  # a Lua list of scalar expressions
+        executed = [executed[k] for k in range(1, len(executed) + 1)]
+    options = {k: to_number(f[k], f"TrajectorySupervisor: {k}") for k in SUPERVISOR_FIELDS[3:] if f.get(k) is not None}
+    supervise(ctx, f["trajectory"], executed, **options)
+    return f["trajectory"]
+
+
 LIBRARY = LuaLibrary(
     source=resources.files(__package__).joinpath("pbd.lua").read_text(encoding="utf-8"),
-    globals=("DemonstratedTrajectory",),
+    globals=("DemonstratedTrajectory", "TrajectorySupervisor"),
     tags={"DemonstratedTrajectory": ObjectTag("etasl.pbd.task.DemonstratedTrajectory", METHODS, FIELDS)},
     constructors={"DemonstratedTrajectory": TableConstructor(
         "DemonstratedTrajectory", CONSTRUCTOR_FIELDS, ("context", "name", "model"), _demonstrated_trajectory, HELP,
-        file_fields=("model",), string_fields=("name", "model"))},
+        file_fields=("model",), string_fields=("name", "model")),
+        "TrajectorySupervisor": TableConstructor(
+            "TrajectorySupervisor", SUPERVISOR_FIELDS, ("context", "trajectory", "executed"), _trajectory_supervisor,
+            SUPERVISOR_HELP)},
 )

@@ -8,6 +8,8 @@
 --   traj.progress, traj.shape, traj.shape_names, traj.progress_name, traj.duration_input
 --   traj.consistency   the executed part's NIS over its 99 % bound (written by etasl.pbd.supervisor):
 --                      Monitor{ expr = traj.consistency, upper = 1, ... } raises e_inconsistent
+-- TrajectorySupervisor{ context = ctx, trajectory = traj, executed = robot position, period, probability }
+-- writes traj.consistency in every run of the spec (and follows the nearest group of a two-group model).
 -- A model file comes from `etasl pbd fit` (or etasl.pbd.model_file.save_model); the file is found
 -- like readFromFile's (the path as given, else beside the spec; in the service, only among the
 -- files uploaded with it).
@@ -16,5 +18,6 @@ local B = ...
 require("context")
 
 function DemonstratedTrajectory(arg) return B.table_call("DemonstratedTrajectory", arg) end
+function TrajectorySupervisor(arg) return B.table_call("TrajectorySupervisor", arg) end
 
-return { DemonstratedTrajectory = DemonstratedTrajectory }
+return { DemonstratedTrajectory = DemonstratedTrajectory, TrajectorySupervisor = TrajectorySupervisor }

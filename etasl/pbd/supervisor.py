@@ -2,8 +2,11 @@
 trajectory, tells the task how consistent it is with the model, and for demonstrations in groups
 (a TrajectoryMixture) follows the group nearest the executed part.
 
-Each tick (a ``before_tick`` hook of etasl.sim.simulate or fsm.coordinator.simulate) it records the
-robot's position p (``observe(controller)``) and the trajectory's progress s (its progress variable);
+:func:`supervise` declares it in a spec: a provider (``Spec.providers``, the core's per-tick plug-in
+hook), so every controller that runs the spec (``etasl simulate``, a statechart, a service context)
+runs a Supervisor of its own. ``Supervisor`` itself is also a ``before_tick`` hook of etasl.sim.simulate.
+
+Each tick it records the robot's position p (the ``executed`` expression, or ``observe(controller)``) and the trajectory's progress s (its progress variable);
 every ``period`` seconds it resamples the executed part at the model's knots s_0 .. s_K <= s (linear
 interpolation in s), and for each component k computes, under the component's prior predictive
 (x ~ N(0, I)),
@@ -25,13 +28,18 @@ tracking constraint catches up). ``update_shape=True`` does the last every perio
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
+import casadi as ca
 import numpy as np
 from scipy import linalg
 
 from ..errors import SpecError
+from ..expr import Double, Expr, Vector
+from ..expr.evaluate import expand_aux
+from ..expr.types import type_name
 from ..inputs import MAX_LIMIT, InputLimit
 from .estimation import noise_covariance
 from .mixture import TrajectoryMixture
@@ -141,3 +149,72 @@ class Supervisor:
         if t.duration_input is not None and duration is not None:
             controller.set_input(t.duration_input, float(duration))
         self.component = component
+
+
+# --- in a spec: a provider ----------------------------------------------------------------------
+
+
+def supervise(ctx: Any, trajectory: DemonstratedTrajectory, executed: Vector | Sequence[Double],
+              period: float = 0.1, probability: float = 0.99) -> "Supervision":
+    """Supervises ``trajectory`` in every run of the spec ``ctx``: ``executed`` is the robot's
+    position in the model's space (e.g. the end effector's origin), compared with the model."""
+    where = f"TrajectorySupervisor '{trajectory.name}'"
+    parts = _parts(executed, where)
+    if len(parts) != trajectory.components[0].dof:
+        raise SpecError(f"{where}: executed has {len(parts)} value(s); the model has "
+                        f"{trajectory.components[0].dof} dof")
+    for part in parts:
+        ctx._check_variables_known(part, f"{where}: executed")
+    Supervisor(trajectory, lambda c: (), period, probability)  # checks the options now, at the spec
+    return ctx.add_provider(Supervision(trajectory, tuple(parts), float(period), float(probability)))
+
+
+def _parts(executed: Any, where: str) -> list[Double]:
+    if isinstance(executed, Vector):
+        return [executed.x(), executed.y(), executed.z()]
+    if isinstance(executed, Expr) or not isinstance(executed, (list, tuple)):
+        raise SpecError(f"{where}: executed must be a Vector or a list of scalar expressions, got "
+                        f"{type_name(executed)}")
+    if not all(isinstance(e, Double) for e in executed):
+        raise SpecError(f"{where}: executed must be a list of scalar expressions")
+    return list(executed)
+
+
+class Supervision:
+    """A spec's provider (``update(controller)`` before each evaluation): one Supervisor per
+    controller that runs the spec, so two runs of one spec keep apart what they executed."""
+
+    def __init__(self, trajectory: DemonstratedTrajectory, executed: tuple[Double, ...], period: float,
+                 probability: float):
+        self.trajectory, self.executed = trajectory, executed
+        self.period, self.probability = period, probability
+        self._runs: weakref.WeakKeyDictionary[Any, Supervisor] = weakref.WeakKeyDictionary()
+
+    def update(self, controller: Any) -> None:
+        supervisor = self._runs.get(controller)
+        if supervisor is None:
+            observe = ExecutedPosition(self.executed, controller.layout, self.trajectory.name)
+            supervisor = self._runs[controller] = Supervisor(self.trajectory, observe, self.period, self.probability)
+        supervisor(controller)
+
+    def supervisor_of(self, controller: Any) -> Supervisor | None:
+        """The Supervisor of a run (None before its first tick)."""
+        return self._runs.get(controller)
+
+    def __repr__(self) -> str:
+        return f"Supervision({self.trajectory.name})"
+
+
+class ExecutedPosition:
+    """The executed position, compiled once over the controller's state z (one CasADi call a tick)."""
+
+    def __init__(self, parts: tuple[Double, ...], layout: Any, name: str):
+        sx = ca.vertcat(*(expand_aux(p.sx, tuple(a for a in p.aux if a.kind == "constant")) for p in parts))
+        unknown = sorted({s.name() for s in ca.symvar(sx)} - set(layout.index))
+        if unknown:
+            raise SpecError(f"TrajectorySupervisor '{name}': executed depends on {unknown[0]!r}, which the running "
+                            "task does not hold (an initial_value?); use robot and feature variables, time, inputs")
+        self.function = ca.Function("executed", [layout.z], [ca.densify(sx)])
+
+    def __call__(self, controller: Any) -> np.ndarray:
+        return np.array(self.function(controller.z), dtype=float).reshape(-1)
