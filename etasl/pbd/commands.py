@@ -19,7 +19,8 @@ import numpy as np
 
 from ..errors import SpecError
 from .demonstrations import DEFAULT_POINTS, Demonstration, demonstration, prepare
-from .model_file import DEMONSTRATION_SUFFIX, SUFFIX, dumps_demonstration, read_model, save_model
+from .mixture import TrajectoryMixture, fit_mixture
+from .model_file import DEMONSTRATION_SUFFIX, SUFFIX, AnyModel, dumps_demonstration, read_model, save_model
 from .ppca import DEFAULT_EXPLAINED
 from .trajectory import KINDS, METHODS, TrajectoryModel
 
@@ -75,9 +76,13 @@ def _number(row: list[str], index: int, where: str) -> float:
 
 def fit_files(paths: list[Path], columns: list[str] | None = None, n_points: int = DEFAULT_POINTS,
               n_modes: int | str | None = "auto", explained: float = DEFAULT_EXPLAINED, method: str = "cubic",
-              path_length: bool = False, kind: str = "predictive") -> TrajectoryModel:
-    demos = [read_demonstration(p, columns) for p in paths]
-    return TrajectoryModel.fit(prepare(demos, n_points, path_length), n_modes, explained, method, kind)
+              path_length: bool = False, kind: str = "predictive", groups: str = "1") -> AnyModel:
+    """The model of the demonstrations; with ``groups="auto"``, of their two groups when
+    cross-validation prefers two (mixture.fit_mixture)."""
+    demos = prepare([read_demonstration(p, columns) for p in paths], n_points, path_length)
+    if groups == "auto":
+        return fit_mixture(demos, n_modes, explained, method)
+    return TrajectoryModel.fit(demos, n_modes, explained, method, kind)
 
 
 def run_fit(args: argparse.Namespace) -> int:
@@ -87,14 +92,21 @@ def run_fit(args: argparse.Namespace) -> int:
     columns = [c.strip() for c in args.columns.split(",") if c.strip()] if args.columns else None
     modes = args.modes if args.modes in ("auto", "all") else _modes(args.modes)
     model = fit_files([Path(p) for p in args.demonstrations], columns, args.points,
-                      None if modes == "all" else modes, args.explained, args.method, args.path_length, args.kind)
+                      None if modes == "all" else modes, args.explained, args.method, args.path_length, args.kind,
+                      args.groups)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_model(model, out)
     _summary(out, model)
     return 0
 
 
-def _summary(out: Path, model: TrajectoryModel) -> None:
+def _summary(out: Path, model: AnyModel) -> None:
+    if isinstance(model, TrajectoryMixture):
+        shares = ", ".join(f"{100 * w:.0f} %" for w in model.weights)
+        print(f"{out}: {model.n_components} groups of demonstrations ({shares})")
+        for k, component in enumerate(model.components):
+            _summary(Path(f"  group {k + 1}"), component)
+        return
     duration = f", mean duration {model.duration:.3g} s" if model.duration is not None else ""
     print(f"{out}: {model.n_modes} mode(s) explaining {100 * model.ppca.explained_variance_ratio:.1f} % of the "
           f"variance of {model.ppca.n_samples} demonstrations, {model.dof} dof, {model.n_points} points{duration}")
@@ -155,6 +167,9 @@ def add_pbd_commands(commands: argparse._SubParsersAction) -> None:
     fit.add_argument("--path-length", action="store_true", help="progress by path length instead of time")
     fit.add_argument("--kind", choices=KINDS, default=KINDS[0],
                      help="predictive (default: what fresh demonstrations look like) or ppca (plain pPCA)")
+    fit.add_argument("--groups", choices=("1", "auto"), default="1",
+                     help="auto: two groups of demonstrations (e.g. left and right of an obstacle) when "
+                          "cross-validation prefers them (default 1)")
     fit.set_defaults(run=run_fit)
     refit = sub.add_parser("refit", help="refit a model file with new demonstrations in CSV files",
                            epilog="examples:\n  etasl pbd refit reach.pbd.json demo4.csv\n"

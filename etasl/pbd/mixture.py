@@ -26,10 +26,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SpecError
-from .demonstrations import DemonstrationSet
+from .demonstrations import DemonstrationSet, unstack
 from .ppca import DEFAULT_EXPLAINED, sample_eigen
 from .predictive import _modes
-from .trajectory import TrajectoryModel
+from .trajectory import TrajectoryModel, _prepared
 
 MIN_GROUP = 3
 
@@ -65,6 +65,26 @@ class TrajectoryMixture:
     def n_modes(self) -> int:
         """The shape parameters a task declares: as many as the component with the most modes."""
         return max(c.n_modes for c in self.components)
+
+    def refit(self, demonstrations) -> "TrajectoryModel | TrajectoryMixture":
+        """The fit of the groups' demonstrations and new ones, grouped again (the new ones may join a
+        group, or make one group fit better than two)."""
+        records = [c.record for c in self.components]
+        if any(r is None for r in records):
+            raise SpecError("trajectory mixture: a component does not hold its demonstrations, so it cannot be refitted")
+        first, record = self.components[0], records[0]
+        assert record is not None
+        vectors = np.concatenate([r.vectors for r in records if r is not None])
+        durations = [c.durations for c in self.components]
+        kept = np.concatenate([d for d in durations if d is not None]) if all(d is not None for d in durations) else None
+        old = DemonstrationSet(first.knots, np.stack([unstack(v, first.dof) for v in vectors]),
+                               kept if kept is not None else np.ones(vectors.shape[0]), record.path_length)
+        new = _prepared(list(demonstrations), first.n_points, record.path_length)
+        if new.dof != first.dof:
+            raise SpecError(f"refit: the new demonstrations have {new.dof} dof, the model {first.dof}")
+        both = DemonstrationSet(old.s, np.concatenate([old.samples, new.samples]),
+                                np.concatenate([old.durations, new.durations]), old.path_length)
+        return fit_mixture(both, record.n_modes, record.explained, first.method)
 
 
 def fit_mixture(demonstrations: DemonstrationSet, n_modes: int | str | None = "auto",

@@ -17,6 +17,11 @@ reading it interpolates them again (:meth:`TrajectoryModel.from_ppca`), so a fil
 inconsistent interpolation. Reading checks every field and names the one that is wrong; it never
 evaluates anything.
 
+Demonstrations in two groups (mixture.py) are a file of the same format whose fields are the
+groups' weights and their models, each a model file's object as above:
+
+    {"format": "etasl-pbd-model", "version": 2, "weights": [0.5, 0.5], "components": [{...}, {...}]}
+
 A demonstration file names the model file it extends:
 
     {"format": "etasl-pbd-demonstration", "version": 1, "model": "reach.pbd.json",
@@ -36,6 +41,7 @@ import numpy as np
 
 from ..errors import SpecError
 from .demonstrations import Demonstration, demonstration
+from .mixture import TrajectoryMixture
 from .noise import Noise
 from .ppca import PPCAModel
 from .trajectory import KINDS, METHODS, FitRecord, TrajectoryModel
@@ -53,9 +59,20 @@ _PPCA_KEYS_V1 = ("mean", "modes", "noise_variance", "eigenvalues", "n_samples")
 _NOISE_KEYS = ("variance", "length", "white")
 _FIT_KEYS = ("kind", "n_modes", "explained", "path_length", "demonstrations")
 _DEMONSTRATION_KEYS = ("format", "version", "model", "time", "positions")
+_MIXTURE_KEYS = ("format", "version", "weights", "components")
+MAX_COMPONENTS = 16
+
+AnyModel = TrajectoryModel | TrajectoryMixture
 
 
-def dumps_model(model: TrajectoryModel) -> str:
+def dumps_model(model: AnyModel) -> str:
+    return json.dumps(_model_data(model), separators=(",", ":"))
+
+
+def _model_data(model: AnyModel) -> dict[str, Any]:
+    if isinstance(model, TrajectoryMixture):
+        return {"format": FORMAT, "version": VERSION, "weights": model.weights.tolist(),
+                "components": [_model_data(c) for c in model.components]}
     p, r = model.ppca, model.record
     data = {"format": FORMAT, "version": VERSION, "dof": model.dof, "method": model.method,
             "knots": model.knots.tolist(), "durations": None if model.durations is None else model.durations.tolist(),
@@ -64,16 +81,16 @@ def dumps_model(model: TrajectoryModel) -> str:
             "noise": {"variance": p.noise.variance.tolist(), "length": p.noise.length, "white": p.noise.white},
             "fit": None if r is None else {"kind": r.kind, "n_modes": r.n_modes, "explained": r.explained,
                                            "path_length": r.path_length, "demonstrations": r.vectors.tolist()}}
-    return json.dumps(data, separators=(",", ":"))
+    return data
 
 
-def save_model(model: TrajectoryModel, path: str | Path) -> Path:
+def save_model(model: AnyModel, path: str | Path) -> Path:
     path = Path(path)
     path.write_text(dumps_model(model))
     return path
 
 
-def read_model(path: str | Path) -> TrajectoryModel:
+def read_model(path: str | Path) -> AnyModel:
     path = Path(path)
     return loads_model(_read_text(path), str(path))
 
@@ -99,8 +116,30 @@ def _json(text: str, where: str) -> Any:
         raise SpecError(f"{where}: not valid JSON: {error}") from None
 
 
-def loads_model(text: str, where: str = "the model") -> TrajectoryModel:
+def loads_model(text: str, where: str = "the model") -> AnyModel:
     data = _json(text, where)
+    if isinstance(data, dict) and "components" in data:
+        return _mixture(data, where)
+    return _model(data, where)
+
+
+def _mixture(data: dict[str, Any], where: str) -> TrajectoryMixture:
+    d = _fields(data, where, _MIXTURE_KEYS)
+    if d["format"] != FORMAT or d["version"] != VERSION:
+        raise SpecError(f"{where}: format {d['format']!r} version {d['version']!r}; expected {FORMAT!r} version "
+                        f"{VERSION}")
+    weights = _array(d["weights"], f"{where}: weights", 1)
+    components = d["components"]
+    if not isinstance(components, list) or not 2 <= len(components) <= MAX_COMPONENTS:
+        raise SpecError(f"{where}: components: expected a list of 2 .. {MAX_COMPONENTS} models")
+    models = tuple(_model(c, f"{where}: components[{k}]") for k, c in enumerate(components))
+    try:
+        return TrajectoryMixture(models, weights)
+    except SpecError as error:
+        raise SpecError(f"{where}: {error}") from None
+
+
+def _model(data: Any, where: str) -> TrajectoryModel:
     version = data.get("version") if isinstance(data, dict) else None
     if isinstance(data, dict) and (data.get("format") != FORMAT or version not in (1, VERSION)):
         raise SpecError(f"{where}: format {data.get('format')!r} version {version!r}; expected {FORMAT!r} version "
