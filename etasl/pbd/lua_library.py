@@ -3,9 +3,10 @@
 (etasl.pbd.task, model_file) is imported when a spec calls ``DemonstratedTrajectory{}``.
 
 ``DemonstratedTrajectory{ context, name, model = 'file.pbd.json', duration | progress, weight, K,
-progress_weight, progress_K, start_time }`` returns the trajectory (tag ``DemonstratedTrajectory``):
+progress_weight, progress_K, start_time, component }`` returns the trajectory (tag ``DemonstratedTrajectory``):
 its fields ``FIELDS`` (read only; ``traj.consistency`` is the supervisor's monitor value) and the methods
-``at(s)``, ``points(n)``, ``mean(s)``, ``mean_at(s)``.
+``at(s)``, ``points(n)``, ``mean(s [, k])``, ``mean_at(s)``. Groups are numbered from 1 in Lua (``component``,
+``mean(s, k)``), as the channels ``<name>:component_k``.
 
 ``TrajectorySupervisor{ context, trajectory, executed, period, probability }`` supervises a trajectory
 in every run of the spec (etasl.pbd.supervisor.supervise): it writes ``traj.consistency`` each period
@@ -26,10 +27,10 @@ MAX_POINTS = 10_000  # Python work the Lua instruction cap does not see
 FIELDS = ("name", "position", "progress", "progress_name", "shape", "shape_names", "duration_input", "consistency",
           "consistency_input")
 CONSTRUCTOR_FIELDS = ("context", "name", "model", "duration", "progress", "weight", "K", "progress_weight",
-                      "progress_K", "start_time")
+                      "progress_K", "start_time", "component")
 HELP = ("  DemonstratedTrajectory{ context = ctx, name = '...', model = 'file.pbd.json', "
         "duration = seconds [the demonstrated mean] (or progress = expression), weight [1], K [2], "
-        "progress_weight [0.1], progress_K [1], start_time [0] }")
+        "progress_weight [0.1], progress_K [1], start_time [0], component [the heaviest group: 1, 2, ...] }")
 
 
 def _point_count(count: Any) -> int:
@@ -39,10 +40,20 @@ def _point_count(count: Any) -> int:
     return int(n)
 
 
+def _component(k: Any) -> int | None:
+    """A Lua group number (1, 2: as the channels <name>:component_k) as a Python index."""
+    if k is None:
+        return None
+    n = to_number(k, "component")
+    if n != int(n):
+        raise SpecError(f"component = {k!r}: a group number 1, 2, ...")
+    return int(n) - 1
+
+
 METHODS = {
     "at": lambda t, s: t.at(s),  # p(s, x) at another progress
     "points": lambda t, count: [{"s": s, "position": p} for s, p in t.points(_point_count(count))],
-    "mean": lambda t, s: t.mean(s),  # b(s), the mean trajectory, as an expression
+    "mean": lambda t, s, k=None: t.mean(s, _component(k)),  # b(s) (of group k), as an expression
     "mean_at": lambda t, s: t.components[t.component].position(to_number(s, "mean_at: s")).tolist(),  # numbers
 }
 
@@ -56,7 +67,8 @@ def _demonstrated_trajectory(ctx: Any, f: dict[str, Any]) -> Any:
         raise SpecError(f"DemonstratedTrajectory: field name must be a non-empty string, got {lua_type(name)}")
     if not isinstance(f["model"], str):
         raise SpecError(f"DemonstratedTrajectory '{name}': field model must be a file name, got {lua_type(f['model'])}")
-    options = {k: f[k] for k in CONSTRUCTOR_FIELDS[3:] if f.get(k) is not None}
+    options = {k: f[k] for k in CONSTRUCTOR_FIELDS[3:-1] if f.get(k) is not None}
+    options["component"] = _component(f.get("component"))
     return demonstrated_trajectory(ctx, name, read_model(f["model"]), **options)
 
 

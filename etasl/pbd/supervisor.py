@@ -77,6 +77,8 @@ class Supervisor:
         self.trajectory, self.observe, self.period = trajectory, observe, float(period)
         self.probability, self.noise, self.update_shape = float(probability), float(noise), update_shape
         self.component = trajectory.component
+        model = trajectory.components[0]  # the bounds now, not in a tick: scipy.stats takes 0.3 s to import
+        self.bounds = [chi2_quantile(self.probability, k * model.dof) for k in range(1, model.n_points + 1)]
         self.next_time: float | None = None
         self.progress: list[float] = []
         self.positions: list[np.ndarray] = []
@@ -139,7 +141,7 @@ class Supervisor:
         posterior = condition(rows, residual, r, Gaussian(np.zeros(model.n_modes), np.eye(model.n_modes)))
         mean, cov = np.zeros(q), np.eye(q)
         mean[:model.n_modes], cov[:model.n_modes, :model.n_modes] = posterior.mean, posterior.covariance
-        return ll, nis / chi2_quantile(self.probability, residual.size), Gaussian(mean, cov)
+        return ll, nis / self.bounds[s.size - 1], Gaussian(mean, cov)
 
     def _select(self, controller, component: int) -> None:
         t = self.trajectory

@@ -79,9 +79,15 @@ class DemonstratedTrajectory:
         """p(s, x) at another progress value or expression (the same shape parameters)."""
         return _position(self.components, s, self.shape, self.selection)
 
-    def mean(self, s) -> Vector | list[Double]:
-        """b(s): the mean trajectory (of the selected component) at a progress value or expression."""
-        return _position(self.components, s, None, self.selection)
+    def mean(self, s, component: int | None = None) -> Vector | list[Double]:
+        """b(s): the mean trajectory (of the selected component, or of ``component``) at a progress
+        value or expression."""
+        if component is None:
+            return _position(self.components, s, None, self.selection)
+        if isinstance(component, bool) or not 0 <= component < len(self.components):
+            raise SpecError(f"DemonstratedTrajectory '{self.name}': component = {component!r}; valid: 0 .. "
+                            f"{len(self.components) - 1}")
+        return self.components[component].expression(s, None)
 
     def points(self, count: int) -> list[tuple[float, Vector | list[Double]]]:
         """(s_k, p(s_k, x)) at ``count`` evenly spaced progress values in [0, 1]."""
