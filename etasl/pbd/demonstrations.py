@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import SpecError
 
@@ -64,7 +65,7 @@ class Demonstration:
         return np.column_stack([np.interp(s, progress, positions[:, d]) for d in range(self.dof)])
 
 
-def demonstration(time: Sequence[float], positions: Sequence, index: int | None = None) -> Demonstration:
+def demonstration(time: ArrayLike, positions: ArrayLike, index: int | None = None) -> Demonstration:
     """A checked demonstration; ``positions`` is (K x dof) or, for one dof, (K,)."""
     where = "demonstration" if index is None else f"demonstration {index}"
     t = np.asarray(time, dtype=float)

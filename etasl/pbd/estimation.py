@@ -32,9 +32,9 @@ normalized_consistency`` is NIS over the threshold, 1 at the bound (the supervis
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import linalg
 
 from ..errors import SpecError
@@ -82,7 +82,7 @@ class ShapeEstimate:
         return float(np.clip((time - start_time) / self.duration, 0.0, 1.0))
 
 
-def condition_on_path(model: TrajectoryModel, s: Sequence[float], positions, noise: float = 0.0,
+def condition_on_path(model: TrajectoryModel, s: ArrayLike, positions, noise: float = 0.0,
                       prior: Gaussian | None = None, probability: float = 0.99) -> ShapeEstimate:
     """The exact posterior of x given positions (K x dof) at known progress values s (K,)."""
     s, positions = _checked_path(model, s, positions, increasing=False)
@@ -95,7 +95,7 @@ def condition_on_path(model: TrajectoryModel, s: Sequence[float], positions, noi
     return ShapeEstimate(posterior, None, None, posterior.covariance, check, 1, s.size)
 
 
-def estimate_extended_state(model: TrajectoryModel, times: Sequence[float], positions, start_time: float = 0.0,
+def estimate_extended_state(model: TrajectoryModel, times: ArrayLike, positions, start_time: float = 0.0,
                             noise: float = 0.0, prior: Gaussian | None = None,
                             duration_prior: DurationPrior | None = None, probability: float = 0.99,
                             max_iterations: int = 50, tolerance: float = 1e-10) -> ShapeEstimate:
@@ -116,7 +116,7 @@ def estimate_extended_state(model: TrajectoryModel, times: Sequence[float], posi
     return ShapeEstimate(shape, float(z[q]), float(np.sqrt(covariance[q, q])), covariance, check, iterations, t.size)
 
 
-def resample_executed(model: TrajectoryModel, times: Sequence[float], positions, start_time: float,
+def resample_executed(model: TrajectoryModel, times: ArrayLike, positions, start_time: float,
                       duration: float) -> tuple[np.ndarray, np.ndarray]:
     """The executed samples after start_time, interpolated at one sample per duration / (N - 1) seconds."""
     t, p = _checked_path(model, times, positions, what="times")
@@ -224,7 +224,7 @@ class OnlineShapeEstimator:
         self.times: list[float] = []
         self.positions: list[np.ndarray] = []
 
-    def observe(self, time: float, position: Sequence[float]) -> None:
+    def observe(self, time: float, position: ArrayLike) -> None:
         position = np.asarray(position, dtype=float).reshape(-1)
         if position.size != self.model.dof or not np.all(np.isfinite(position)) or not np.isfinite(time):
             raise SpecError(f"OnlineShapeEstimator.observe: need a finite time and {self.model.dof} finite numbers")

@@ -16,7 +16,7 @@ and, for a model of two groups, follows the group nearest the executed part.
 from __future__ import annotations
 
 from importlib import resources
-from typing import Any
+from typing import Any, Callable
 
 from ..errors import SpecError
 from ..lua.bridge import LuaLibrary, ObjectTag
@@ -50,7 +50,7 @@ def _component(k: Any) -> int | None:
     return int(n) - 1
 
 
-METHODS = {
+METHODS: dict[str, Callable[..., Any]] = {
     "at": lambda t, s: t.at(s),  # p(s, x) at another progress
     "points": lambda t, count: [{"s": s, "position": p} for s, p in t.points(_point_count(count))],
     "mean": lambda t, s, k=None: t.mean(s, _component(k)),  # b(s) (of group k), as an expression

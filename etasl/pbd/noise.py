@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import SpecError
 
@@ -75,10 +76,11 @@ class Noise:
         std = np.sqrt(self.variance[idx])
         if self.diagonal:
             return np.diag(std**2)
+        assert self.knots is not None  # a correlated residual has its knots (checked when made)
         n = self.knots.size
         return self._correlated(std, self.knots[idx % n], idx // n)
 
-    def covariance_at(self, s: Sequence[float] | np.ndarray) -> np.ndarray:
+    def covariance_at(self, s: ArrayLike) -> np.ndarray:
         """Sigma of samples of every dof at progress values s (K,), in sample-major order (k, d):
         entry k * dof + d; the standard deviations interpolated between the knots."""
         s = np.asarray(s, dtype=float).reshape(-1)

@@ -50,9 +50,9 @@ comes from the model; it is consistent when NIS is below the chi-square quantile
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import linalg
 
 from ..errors import SpecError
@@ -172,7 +172,7 @@ class PPCAModel:
         result = -0.5 * (self.dimension * np.log(2 * np.pi) + logdet + np.sum(whitened**2, axis=0))
         return result if np.ndim(vectors) == 2 else result[0]
 
-    def generate(self, x: Sequence[float]) -> np.ndarray:
+    def generate(self, x: ArrayLike) -> np.ndarray:
         """The noise-free trajectory vector b + H x of given shape parameters."""
         x = np.asarray(x, dtype=float).reshape(-1)
         if x.size != self.n_modes:
@@ -194,13 +194,13 @@ class PPCAModel:
         """The prior of the shape parameters, N(0, I)."""
         return Gaussian(np.zeros(self.n_modes), np.eye(self.n_modes))
 
-    def latent_posterior(self, values: Sequence[float], observed=None, noise: float = 0.0,
+    def latent_posterior(self, values: ArrayLike, observed=None, noise: float = 0.0,
                          prior: Gaussian | None = None) -> Gaussian:
         """p(x | f_o): the shape parameters given the observed entries (all entries when observed is None)."""
         obs, f_o, r = self._observation(values, observed, noise)
         return condition(self.modes[obs], f_o - self.mean[obs], r, prior or self.prior())
 
-    def predict(self, values: Sequence[float], observed, noise: float = 0.0, prior: Gaussian | None = None,
+    def predict(self, values: ArrayLike, observed, noise: float = 0.0, prior: Gaussian | None = None,
                 targets=None) -> Prediction:
         """The entries ``targets`` (default: the unobserved ones) given the observed entries."""
         obs, f_o, r = self._observation(values, observed, noise)
@@ -221,7 +221,7 @@ class PPCAModel:
         mean = self.mean[targets] + h_u @ prior.mean + gain @ (f_o - self.mean[obs] - h_o @ prior.mean)
         return Prediction(targets, mean, _symmetric(c_uu - gain @ c_uo.T), latent)
 
-    def consistency(self, values: Sequence[float], observed=None, noise: float = 0.0, prior: Gaussian | None = None,
+    def consistency(self, values: ArrayLike, observed=None, noise: float = 0.0, prior: Gaussian | None = None,
                     probability: float = 0.99) -> Consistency:
         """NIS of the observation under N(H_o m0 + b_o, H_o P0 H_o^T + R) against the chi-square quantile."""
         obs, f_o, r = self._observation(values, observed, noise)

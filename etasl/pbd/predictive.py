@@ -29,9 +29,10 @@ variants the benchmark compares; ``n_modes="cv"`` chooses q by the same cross-va
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Sequence
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import SpecError
 from .noise import Noise
@@ -58,7 +59,7 @@ def student_factor(dof: int) -> float:
     return float((t.ppf(norm.cdf(2.0), dof) / 2.0) ** 2)
 
 
-def fit_predictive(vectors: np.ndarray, knots: Sequence[float], dof: int, n_modes: int | str | None = "auto",
+def fit_predictive(vectors: np.ndarray, knots: ArrayLike, dof: int, n_modes: int | str | None = "auto",
                    explained: float = DEFAULT_EXPLAINED, noise: str = "per-step", few: bool = True,
                    correlation: str | tuple[float, float] | None = "cv") -> PPCAModel:
     """The predictive model of the rows of ``vectors`` (n x D, D = len(knots) * dof), see the module."""
@@ -68,7 +69,7 @@ def fit_predictive(vectors: np.ndarray, knots: Sequence[float], dof: int, n_mode
         raise SpecError(f"predictive model: {knots.size} knots x {dof} dof does not match vectors of {data.shape[1]}")
     if noise not in NOISE_MODELS:
         raise SpecError(f"predictive model: noise = {noise!r}; valid: {', '.join(NOISE_MODELS)}")
-    options = dict(noise=noise, few=few)
+    options: dict[str, Any] = dict(noise=noise, few=few)
     q = _cross_validated_modes(data, knots, dof, options) if n_modes == "cv" else _modes(data, n_modes, explained)
     if correlation == "cv":
         correlation = _cross_validated_correlation(data, knots, dof, q, options) if noise == "per-step" else None

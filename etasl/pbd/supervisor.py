@@ -34,6 +34,7 @@ from typing import Any, Callable, Sequence
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import linalg
 
 from ..errors import SpecError
@@ -65,7 +66,7 @@ class Verdict:
 class Supervisor:
     """A ``before_tick`` hook that supervises one DemonstratedTrajectory (see the module)."""
 
-    def __init__(self, trajectory: DemonstratedTrajectory, observe: Callable[[object], Sequence[float]],
+    def __init__(self, trajectory: DemonstratedTrajectory, observe: Callable[[object], ArrayLike],
                  period: float = 0.1, probability: float = 0.99, noise: float = 0.0, update_shape: bool = False):
         if trajectory.progress_name is None:
             raise SpecError(f"Supervisor '{trajectory.name}': needs the trajectory's progress variable "

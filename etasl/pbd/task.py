@@ -34,9 +34,10 @@ trajectory at other progress values (e.g. to keep points of the trajectory away 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Any, Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import linalg
 
 from ..context import Context
@@ -241,22 +242,30 @@ def update_posterior(controller, trajectory: DemonstratedTrajectory, estimate: S
 
 
 def estimating_hook(trajectory: DemonstratedTrajectory, estimator: OnlineShapeEstimator,
-                    observe: Callable[[object], Sequence[float]], period: float,
-                    set_state: bool = False) -> Callable[[object, object], None]:
+                    observe: Callable[[object], ArrayLike], period: float,
+                    set_state: bool = False) -> "EstimatingHook":
     """An ``on_tick`` callback for etasl.sim.simulate: each tick it observes ``observe(controller)``
     (e.g. a measured position), and every ``period`` seconds it re-estimates and calls
     :func:`update_posterior`. The estimates are kept in the callback's ``estimates`` list."""
     if not (np.isfinite(period) and period > 0):
         raise SpecError(f"estimating_hook: period = {period} must be > 0")
-    state = {"next": estimator.start_time + period}
+    return EstimatingHook(trajectory, estimator, observe, period, set_state)
 
-    def on_tick(controller, result) -> None:
-        estimator.observe(controller.time, observe(controller))
-        if controller.time + 1e-12 >= state["next"]:
-            estimate = estimator.estimate()
-            update_posterior(controller, trajectory, estimate, set_state=set_state)
-            on_tick.estimates.append((controller.time, estimate))
-            state["next"] += period
 
-    on_tick.estimates = []
-    return on_tick
+class EstimatingHook:
+    """See :func:`estimating_hook`; ``estimates`` holds (time, ShapeEstimate) of each re-estimation."""
+
+    def __init__(self, trajectory: DemonstratedTrajectory, estimator: OnlineShapeEstimator,
+                 observe: Callable[[object], ArrayLike], period: float, set_state: bool):
+        self.trajectory, self.estimator, self.observe = trajectory, estimator, observe
+        self.period, self.set_state = period, set_state
+        self.next = estimator.start_time + period
+        self.estimates: list[tuple[float, ShapeEstimate]] = []
+
+    def __call__(self, controller: Any, result: Any) -> None:
+        self.estimator.observe(controller.time, self.observe(controller))
+        if controller.time + 1e-12 >= self.next:
+            estimate = self.estimator.estimate()
+            update_posterior(controller, self.trajectory, estimate, set_state=self.set_state)
+            self.estimates.append((controller.time, estimate))
+            self.next += self.period

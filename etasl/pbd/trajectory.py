@@ -31,6 +31,7 @@ from typing import Sequence
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import SpecError
 from ..expr import Double, Vector
@@ -75,8 +76,8 @@ class TrajectoryModel:
 
     # --- construction ---------------------------------------------------------------------------
     @classmethod
-    def from_ppca(cls, ppca: PPCAModel, knots: Sequence[float], dof: int, method: str = "cubic",
-                  durations: Sequence[float] | None = None, record: FitRecord | None = None) -> "TrajectoryModel":
+    def from_ppca(cls, ppca: PPCAModel, knots: ArrayLike, dof: int, method: str = "cubic",
+                  durations: ArrayLike | None = None, record: FitRecord | None = None) -> "TrajectoryModel":
         knots = np.asarray(knots, dtype=float).reshape(-1)
         if knots.size < 2 or np.any(np.diff(knots) <= 0) or not np.all(np.isfinite(knots)):
             raise SpecError("trajectory model: the progress grid must be at least 2 finite, increasing values")
@@ -161,12 +162,12 @@ class TrajectoryModel:
         """db/ds and dH/ds at s (zero outside the grid)."""
         return self._split(self._channels(s, derivative=True))
 
-    def position(self, s, x: Sequence[float] | None = None) -> np.ndarray:
+    def position(self, s, x: ArrayLike | None = None) -> np.ndarray:
         """p(s, x) = b(s) + H(s) x, shape (..., dof); x = None is the mean trajectory."""
         b, h = self.mean_and_modes(s)
         return b if x is None else b + h @ self._shape_values(x)
 
-    def velocity(self, s, x: Sequence[float] | None = None) -> np.ndarray:
+    def velocity(self, s, x: ArrayLike | None = None) -> np.ndarray:
         """dp/ds at s."""
         b, h = self.mean_and_modes_derivative(s)
         return b if x is None else b + h @ self._shape_values(x)
