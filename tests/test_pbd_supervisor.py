@@ -19,7 +19,7 @@ from etasl.lua import LuaOptions, load_lua_files
 from etasl.pbd.demonstrations import prepare
 from etasl.pbd.mixture import TrajectoryMixture, fit_mixture, two_means
 from etasl.pbd.model_file import save_model
-from etasl.pbd.supervisor import Supervisor
+from etasl.pbd.supervisor import Supervision, Supervisor, supervise
 from etasl.pbd.task import demonstrated_trajectory
 from etasl.pbd.trajectory import TrajectoryModel
 from etasl.sim import simulate
@@ -31,7 +31,7 @@ DT = 0.01
 PUSH_TIME = 1.5
 
 
-def robot_task(model, wall=None, **options):
+def robot_task(model, wall=None, supervised=False, **options):
     """A point robot following the trajectory in group ``follow``, with a floor input under it (a hard
     lower bound on z, off at -1), optionally a wall beside it (x at most the trajectory model
     ``wall``'s mean at the current progress, while the input ``wall`` is 1) and the two monitors of
@@ -40,6 +40,8 @@ def robot_task(model, wall=None, **options):
     traj = demonstrated_trajectory(ctx, "demo", model, **options)
     start = traj.components[traj.component].position(0.0)
     robot = vector(*(ctx.variable(a, vartype="robot", initial=float(v)) for a, v in zip("xyz", start)))
+    if supervised:
+        supervise(ctx, traj, robot, period=0.1)
     floor = ctx.create_input_channel_scalar("floor", -1.0)
     ctx.constraint(name="floor", expr=robot.z() - floor, target_lower=0.0, K=10, priority=0)
     if wall is not None:
@@ -98,6 +100,48 @@ def test_a_motion_pushed_off_the_demonstrations_raises_e_inconsistent_and_stops(
     assert len(fired) == 1 and PUSH_TIME < fired[0] < PUSH_TIME + 1.5
     before = [v.consistency for v in supervisor.verdicts if v.time < PUSH_TIME]
     assert max(before) < 0.05 and supervisor.verdicts[-1].consistency > 1.0
+
+
+def test_a_supervisor_declared_in_the_spec_runs_in_every_run_as_the_hook_does(model):
+    """supervise() makes the Supervisor a provider of the spec: a plain simulate (no hook) gets the
+    same verdicts as the before_tick hook, and two runs of one spec keep apart what they executed."""
+    hooked, _, by_hook = run(model, push=("floor", 0.55))
+    ctx, traj = robot_task(model, supervised=True)
+    runs = []
+
+    def push(controller):
+        if controller.time >= PUSH_TIME:
+            controller.set_input("floor", 0.55)
+        runs.append(controller)
+
+    sc = Statechart(build(following()))
+    trace = simulate_fsm(ctx, 6.0, DT, statechart=sc, before_tick=push)
+    assert sc.active_leaf == "root.stopped" and trace.events == hooked.events
+    supervision = next(p for p in ctx.providers if isinstance(p, Supervision))
+    verdicts = supervision.supervisor_of(runs[0]).verdicts
+    assert [v.consistency for v in verdicts] == pytest.approx([v.consistency for v in by_hook.verdicts], rel=1e-12)
+    calm = simulate_fsm(ctx, 2.0, DT, statechart=Statechart(build(following())), before_tick=runs.append)
+    assert calm.error is None and runs[-1] is not runs[0]  # the same spec again, not pushed
+    assert max(v.consistency for v in supervision.supervisor_of(runs[-1]).verdicts) < 0.05
+
+
+def test_a_bad_supervisor_is_refused_naming_the_field(model, tmp_path):
+    ctx = Context()
+    traj = demonstrated_trajectory(ctx, "demo", model)
+    x = ctx.variable("x", vartype="robot")
+    with pytest.raises(SpecError, match="TrajectorySupervisor 'demo': executed has 2 value.s.; the model has 3 dof"):
+        supervise(ctx, traj, [x, x])
+    with pytest.raises(SpecError, match="executed must be a Vector or a list of scalar expressions, got Double"):
+        supervise(ctx, traj, x)
+    with pytest.raises(SpecError, match="period = 0 must be > 0"):
+        supervise(ctx, traj, vector(x, x, x), period=0)
+    save_model(model, tmp_path / "reach.pbd.json")
+    spec = tmp_path / "task.lua"
+    spec.write_text('require("context")\nrequire("pbd")\n'
+                    'local t = DemonstratedTrajectory{ context = ctx, name = "reach", model = "reach.pbd.json" }\n'
+                    'TrajectorySupervisor{ context = ctx, trajectory = "reach", executed = vector(1, 2, 3) }\n')
+    with pytest.raises(SpecError, match="task.lua:4: .*field trajectory must be a DemonstratedTrajectory, got string"):
+        load_lua_files([spec], {}, Context(), LuaOptions())
 
 
 def test_the_consistency_is_the_nis_of_the_executed_part_over_its_chi_square_bound(model):

@@ -40,20 +40,21 @@ def _point_count(count: Any) -> int:
     return int(n)
 
 
-def _component(k: Any) -> int | None:
-    """A Lua group number (1, 2: as the channels <name>:component_k) as a Python index."""
+def _component(k: Any, t: Any) -> int | None:
+    """A Lua group number (1, 2, ...: as the channels <name>:component_k) as a Python index."""
     if k is None:
         return None
     n = to_number(k, "component")
-    if n != int(n):
-        raise SpecError(f"component = {k!r}: a group number 1, 2, ...")
+    count = len(getattr(t, "components", ())) or 1
+    if not (n == int(n) and 1 <= n <= count):
+        raise SpecError(f"DemonstratedTrajectory: component = {k!r}; the model has {count} group(s): 1 .. {count}")
     return int(n) - 1
 
 
 METHODS: dict[str, Callable[..., Any]] = {
     "at": lambda t, s: t.at(s),  # p(s, x) at another progress
     "points": lambda t, count: [{"s": s, "position": p} for s, p in t.points(_point_count(count))],
-    "mean": lambda t, s, k=None: t.mean(s, _component(k)),  # b(s) (of group k), as an expression
+    "mean": lambda t, s, k=None: t.mean(s, _component(k, t)),  # b(s) (of group k), as an expression
     "mean_at": lambda t, s: t.components[t.component].position(to_number(s, "mean_at: s")).tolist(),  # numbers
 }
 
@@ -68,8 +69,9 @@ def _demonstrated_trajectory(ctx: Any, f: dict[str, Any]) -> Any:
     if not isinstance(f["model"], str):
         raise SpecError(f"DemonstratedTrajectory '{name}': field model must be a file name, got {lua_type(f['model'])}")
     options = {k: f[k] for k in CONSTRUCTOR_FIELDS[3:-1] if f.get(k) is not None}
-    options["component"] = _component(f.get("component"))
-    return demonstrated_trajectory(ctx, name, read_model(f["model"]), **options)
+    model = read_model(f["model"])
+    options["component"] = _component(f.get("component"), model)
+    return demonstrated_trajectory(ctx, name, model, **options)
 
 
 SUPERVISOR_FIELDS = ("context", "trajectory", "executed", "period", "probability")
