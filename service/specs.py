@@ -2,37 +2,53 @@
 
 Spec documents go through ``etasl.document.loads`` (data only, size and node limits). Lua task files
 go through the Lua front-end (``etasl.lua``), which runs them in its sandbox with memory and
-instruction limits. Statecharts (``*.fsm.lua``), robot descriptions (``.urdf``), trajectory models
-(``*.pbd.json``) and demonstrations (``*.demo.json``: each refits the model it names before the task
-reads it, so an upload with a new demonstration runs on the refitted model) are not task files, nor are the files that ``settings.crospi`` names (a
-crospi task's setup, task list and Lua robot specification). Nothing here executes Python from a
-file. The build runs in the context's own worker process, so a build that crashes or hangs takes
+instruction limits. Statecharts (``*.fsm.lua``), robot descriptions (``.urdf``), the data files of
+plug-ins (entry point group ``etasl.upload_files``: e.g. etasl.pbd's trajectory models ``*.pbd.json``
+and demonstrations ``*.demo.json``, each of which refits the model it names before the task reads it)
+are not task files, nor are the files that ``settings.crospi`` names (a crospi task's setup, task list
+and Lua robot specification). Nothing here executes Python from a file. The build runs in the context's own worker process, so a build that crashes or hangs takes
 nothing else with it.
 """
 
 from __future__ import annotations
 
+import functools
 import tempfile
 from dataclasses import replace
+from importlib import metadata
 from pathlib import Path
-from typing import Collection, Mapping, Sequence
+from typing import Any, Collection, Mapping, Sequence
 
 from etasl.context import Context
 from etasl.crospi import SERVICE_HINTS, CrospiSetup, PackagePath, Setup, Skill, parse_json
 from etasl.errors import SpecError
-from etasl.pbd.model_file import DEMONSTRATION_SUFFIX, SUFFIX as MODEL_SUFFIX, refit_uploaded
 
 from .protocol import SpecFile
 from .settings import CrospiSettings
+
+#: Plug-ins' uploaded data files: each entry an object with ``suffixes`` (the names of its files, which
+#: are no task files) and ``prepare(texts)`` (name -> text of every uploaded file; returns the files it
+#: rewrites before the task is built, e.g. a model refitted with uploaded demonstrations).
+UPLOAD_FILES_GROUP = "etasl.upload_files"
+
+
+@functools.cache
+def upload_plugins() -> tuple[Any, ...]:
+    return tuple(entry.load() for entry in sorted(metadata.entry_points(group=UPLOAD_FILES_GROUP),
+                                                  key=lambda e: e.name))
+
+
+def _data_suffixes() -> tuple[str, ...]:
+    return tuple(suffix for plugin in upload_plugins() for suffix in plugin.suffixes)
 
 
 def task_files(files: Sequence[SpecFile], statecharts: Collection[str] = (),
                data_files: Collection[str] = ()) -> list[SpecFile]:
     """The files that define the task, in upload order: not the statecharts (``*.fsm.lua`` and those
-    attached by the ``fsm`` setting), not the robot descriptions, not the trajectory models
-    (``*.pbd.json``, which a Lua task reads), not the ``data_files`` (read by a task's libraries)."""
+    attached by the ``fsm`` setting), not the robot descriptions, not the plug-ins' data files (e.g.
+    ``*.pbd.json``, which a Lua task reads), not the ``data_files`` (read by a task's libraries)."""
     return [f for f in files if f.name.endswith((".lua", ".json"))
-            and not f.name.endswith((MODEL_SUFFIX, DEMONSTRATION_SUFFIX))
+            and not f.name.endswith(_data_suffixes())
             and not f.is_statechart and f.name not in statecharts and f.name not in data_files]
 
 
@@ -70,7 +86,8 @@ def _lua(task: list[SpecFile], files: Sequence[SpecFile], params: Mapping[str, o
     with tempfile.TemporaryDirectory(prefix="etasl-upload-") as directory:
         root = Path(directory)
         texts = {f.name: f.text for f in files}
-        texts.update(refit_uploaded(texts))  # the trajectory models, with their uploaded demonstrations
+        for plugin in upload_plugins():
+            texts.update(plugin.prepare(texts))  # e.g. the trajectory models, with their uploaded demonstrations
         for name, text in texts.items():
             (root / name).write_text(text, encoding="utf-8")
         try:

@@ -1,6 +1,5 @@
 """The dependency direction of the packages (see the README, "Layout"): clients -> core, dashboard;
-service -> core, fsm, estimators, drivers (the driver contract's payloads), pbd (its file suffixes),
-dashboard; estimators -> core, dashboard (its command line's --rerun); fsm -> core; drivers -> core; pbd -> core; dashboard -> core; nothing
+service -> core, fsm, estimators, drivers (the driver contract's payloads), dashboard; estimators -> core, dashboard (its command line's --rerun); fsm -> core; drivers -> core; pbd -> core; dashboard -> core; nothing
 imports clients or service.
 The core's command line loads the other packages' subcommands (and etasl.fsm's ``simulate --fsm``)
 through entry points; the Lua front-end loads plug-in libraries (``require("pbd")``) the same way.
@@ -22,7 +21,7 @@ FOLDERS = {"etasl": "core", "fsm": "fsm", "estimators": "estimators", "service":
 #: Plug-ins inside the etasl folder: the first part of their path below it.
 PLUGINS_IN_CORE_FOLDER = {"pbd": "pbd", "dashboard.py": "dashboard"}
 ALLOWED = {"core": {"core"}, "fsm": {"core", "fsm"}, "estimators": {"core", "estimators", "dashboard"},
-           "service": {"core", "fsm", "estimators", "service", "drivers", "pbd", "dashboard"},
+           "service": {"core", "fsm", "estimators", "service", "drivers", "dashboard"},
            "clients": {"core", "clients", "dashboard"}, "drivers": {"core", "drivers"}, "pbd": {"core", "pbd"},
            "dashboard": {"core", "dashboard"}}
 #: Imports that are still to move behind an entry point (test_the_core_command_line_names_no_dashboard).

@@ -34,8 +34,9 @@ demonstration files that name it.
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -297,3 +298,15 @@ def _array(value: Any, where: str, ndim: int) -> np.ndarray:
         shape = {0: "a number", 1: "an array of numbers", 2: "rows of numbers of equal length"}[ndim]
         raise SpecError(f"{where}: expected {shape} (finite)")
     return array
+
+
+@dataclass(frozen=True)
+class UploadFiles:
+    """The files of this package in an upload to the service (entry point ``etasl.upload_files``):
+    their suffixes (data, not task files), and what becomes of them before the task is built."""
+
+    suffixes: tuple[str, ...]
+    prepare: Callable[[Mapping[str, str]], dict[str, str]]
+
+
+UPLOAD_FILES = UploadFiles((SUFFIX, DEMONSTRATION_SUFFIX), refit_uploaded)
