@@ -1,10 +1,12 @@
 -- require("pbd"): programming by demonstration (etasl.pbd) in a Lua spec.
 -- DemonstratedTrajectory{ context = ctx, name = '...', model = 'file.pbd.json', duration = seconds
---                         (or progress = expression), weight, K, progress_weight, progress_K, start_time }
+--                         (or progress = expression), weight, K, progress_weight, progress_K, start_time,
+--                         component (a model of two groups: the group to start on, 1 or 2) }
 -- declares the shape parameters x (and the progress s) of a fitted trajectory model as feature
 -- variables with the soft constraints that keep them likely, and returns the trajectory:
 --   traj.position      p(s, x): a Vector for 3 dof, else a list of scalar expressions
 --   traj:at(s)         p at another progress value or expression
+--   traj:mean(s [, k]) b(s), the mean trajectory (of the selected group, or of group k)
 --   traj.progress, traj.shape, traj.shape_names, traj.progress_name, traj.duration_input
 --   traj.consistency   the executed part's NIS over its 99 % bound (written by etasl.pbd.supervisor):
 --                      Monitor{ expr = traj.consistency, upper = 1, ... } raises e_inconsistent
