@@ -261,3 +261,22 @@ def test_a_mixture_trajectory_is_the_selected_component(mixture):
     assert np.allclose(np.ravel(controller.outputs()["p"]), mixture.components[0].position(0.3))
     with pytest.raises(SpecError, match="component = 2; valid: 0 .. 1"):
         demonstrated_trajectory(Context(), "demo", mixture, component=2)
+
+
+def test_a_shape_the_task_cannot_take_is_skipped_and_the_consistency_still_written(model, monkeypatch):
+    import etasl.pbd.supervisor as module
+    from etasl.controller import TaskController
+
+    def refuse(*args, **kwargs):
+        raise SpecError("the posterior's whitening reaches 1e+07")
+
+    monkeypatch.setattr(module, "update_posterior", refuse)
+    ctx, traj = robot_task(model)
+    supervisor = Supervisor(traj, lambda c: [c.value_of(a) for a in "xyz"], period=10.0, update_shape=True)
+    controller = TaskController(ctx)
+    for k in range(5):
+        supervisor.progress.append(float(model.knots[k]))
+        supervisor.positions.append(model.position(float(model.knots[k])) + [0.0, 0.0, 0.1])
+    verdict = supervisor.update(controller)
+    assert verdict.consistency > 1 and controller.value_of("input:demo:consistency") == verdict.consistency
+    assert supervisor.warnings == ["t = 0.000 s: the posterior's whitening reaches 1e+07"]

@@ -84,6 +84,7 @@ class Supervisor:
         self.progress: list[float] = []
         self.positions: list[np.ndarray] = []
         self.verdicts: list[Verdict] = []
+        self.warnings: list[str] = []
 
     # --- the hook -------------------------------------------------------------------------------
     def __call__(self, controller) -> None:
@@ -120,7 +121,7 @@ class Supervisor:
         if switched:
             self._select(controller, best)
         if switched or self.update_shape:
-            update_posterior(controller, self.trajectory, scores[best][2], set_state=switched, set_duration=False)
+            self._update_shape(controller, scores[best][2], switched)
         consistency = float(np.clip(scores[best][1], 0.0, MAX_LIMIT))
         controller.set_input(self.trajectory.consistency_input, consistency, limits={"*": InputLimit(MAX_LIMIT, MAX_LIMIT)})
         verdict = Verdict(controller.time, best, consistency, tuple(ll for ll, _, _ in scores), s.size, switched)
@@ -143,6 +144,14 @@ class Supervisor:
         mean, cov = np.zeros(q), np.eye(q)
         mean[:model.n_modes], cov[:model.n_modes, :model.n_modes] = posterior.mean, posterior.covariance
         return ll, nis / self.bounds[s.size - 1], Gaussian(mean, cov)
+
+    def _update_shape(self, controller, posterior: Gaussian, switched: bool) -> None:
+        """The shape given the executed part; one the task cannot take (a std near 0) is skipped and
+        kept in ``warnings``: a running task goes on with its shape, the consistency still counts."""
+        try:
+            update_posterior(controller, self.trajectory, posterior, set_state=switched, set_duration=False)
+        except SpecError as error:
+            self.warnings.append(f"t = {controller.time:.3f} s: {error}")
 
     def _select(self, controller, component: int) -> None:
         t = self.trajectory
