@@ -2,6 +2,7 @@
 is a monitor value, so a statechart gets e_inconsistent and stops; demonstrations in two groups give
 a mixture of two models and the one nearest the executed part is followed."""
 
+import json
 import sys
 from pathlib import Path
 
@@ -280,3 +281,42 @@ def test_a_shape_the_task_cannot_take_is_skipped_and_the_consistency_still_writt
     verdict = supervisor.update(controller)
     assert verdict.consistency > 1 and controller.value_of("input:demo:consistency") == verdict.consistency
     assert supervisor.warnings == ["t = 0.000 s: the posterior's whitening reaches 1e+07"]
+
+
+def test_a_spec_document_keeps_its_supervisor(mixture):
+    """dumps / loads: the document holds the supervisor (extensions.pbd), so a Python spec sent to
+    the service as a document is supervised there too; the run of the document read back is the
+    run of the spec."""
+    from etasl.document import dumps, loads
+
+    ctx, traj = robot_task(mixture, supervised=True, component=0)
+    text = dumps(ctx)
+    back = loads(text)
+    assert dumps(back) == text and "pbd" in json.loads(text)["extensions"]
+    supervision = next(p for p in back.providers if isinstance(p, Supervision))
+    assert supervision.trajectory.selection_inputs == traj.selection_inputs
+    runs = {}
+    for name, spec in (("spec", ctx), ("document", back)):
+        seen = []
+        simulate_fsm(spec, 3.0, DT, statechart=Statechart(build(following())), before_tick=seen.append)
+        found = next(p for p in spec.providers if isinstance(p, Supervision))
+        runs[name] = [v.consistency for v in found.supervisor_of(seen[0]).verdicts]
+    assert runs["document"] == pytest.approx(runs["spec"], rel=1e-12) and len(runs["spec"]) > 20
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: d.update(trajectory="other"), "extensions.pbd[0]: DemonstratedTrajectory 'other': the context has no"),
+    (lambda d: d.update(component=5), "extensions.pbd[0]: component: expected 0 .. 1, got 5"),
+    (lambda d: d.update(period=0), "extensions.pbd[0]: Supervisor: period = 0"),
+    (lambda d: d["model"].update(weights=[1.0]), "extensions.pbd[0].model: trajectory mixture: needs two or more components"),
+    (lambda d: d["executed"].pop(), "extensions.pbd[0]: TrajectorySupervisor 'demo': executed has 2 value(s)"),
+])
+def test_a_bad_supervisor_in_a_document_is_refused_naming_the_field(mixture, change, message):
+    from etasl.document import dumps, loads
+
+    ctx, _ = robot_task(mixture, supervised=True)
+    doc = json.loads(dumps(ctx))
+    change(doc["extensions"]["pbd"][0])
+    with pytest.raises(SpecError) as error:
+        loads(json.dumps(doc))
+    assert message in str(error.value)

@@ -118,7 +118,16 @@ def _json(text: str, where: str) -> Any:
 
 
 def loads_model(text: str, where: str = "the model") -> AnyModel:
-    data = _json(text, where)
+    return model_from_data(_json(text, where), where)
+
+
+def model_data(model: AnyModel) -> dict[str, Any]:
+    """A model file's JSON object (e.g. within a spec document)."""
+    return _model_data(model)
+
+
+def model_from_data(data: Any, where: str = "the model") -> AnyModel:
+    """The model of a model file's JSON object, checked field by field."""
     if isinstance(data, dict) and "components" in data:
         return _mixture(data, where)
     return _model(data, where)

@@ -128,6 +128,34 @@ def demonstrated_trajectory(ctx: Context, name: str, model: TrajectoryModel | Tr
                                   consistency, consistency_input, selection, selection_inputs, chosen)
 
 
+def declared_trajectory(ctx: Context, name: str, model: TrajectoryModel | TrajectoryMixture, component: int = 0,
+                        start_time: float = 0.0) -> DemonstratedTrajectory:
+    """The trajectory :func:`demonstrated_trajectory` declared in ``ctx`` with a progress variable,
+    found again by its names (a spec document read back holds its variables and inputs, not the
+    Python object); a SpecError names what the context lacks."""
+    q = model.n_modes
+    shape_names = tuple(f"{name}:x{j + 1}" for j in range(q))
+    mean_inputs = tuple(f"{name}:prior_mean_{j + 1}" for j in range(q))
+    whitening = {(i, j): f"{name}:whitening_{i + 1}_{j + 1}" for i in range(q) for j in range(i, q)}
+    n = model.n_components if isinstance(model, TrajectoryMixture) else 0
+    selection_inputs = tuple(f"{name}:component_{k + 1}" for k in range(n))
+    inputs = (*mean_inputs, *whitening.values(), f"{name}:duration", f"{name}:consistency", *selection_inputs)
+    missing = [v for v in (*shape_names, f"{name}:s") if v not in ctx.variables] + [i for i in inputs
+                                                                                   if i not in ctx.inputs]
+    if missing:
+        raise SpecError(f"DemonstratedTrajectory '{name}': the context has no {missing[0]!r} (declared by "
+                        "demonstrated_trajectory with this model and a duration)")
+    shape = tuple(ctx.variables[v].expr for v in shape_names)
+    s = ctx.variables[f"{name}:s"].expr
+    selection = tuple(as_double(ctx.inputs[i].expr, i) for i in selection_inputs)
+    components = model.components if isinstance(model, TrajectoryMixture) else (model,)
+    return DemonstratedTrajectory(name, model, shape, shape_names, s, f"{name}:s",
+                                  _position(components, s, shape, selection), mean_inputs, whitening,
+                                  f"{name}:duration", float(start_time), as_double(ctx.inputs[f"{name}:consistency"].expr,
+                                                                                   "consistency"),
+                                  f"{name}:consistency", selection, selection_inputs, component)
+
+
 def _selection(ctx: Context, name: str, model, component: int | None) -> tuple[int, tuple, tuple]:
     """The initial component and, for a mixture, its selection input channels (one-hot)."""
     if not isinstance(model, TrajectoryMixture):
