@@ -57,14 +57,12 @@ def _run_simulation(args: argparse.Namespace) -> int:
           + (f"; {coordination.summary()}" if coordination else ""))
     if trace.error:
         print(f"error: {trace.error}", file=sys.stderr)
+    code = 1 if trace.error else 0
     if view is not None:
-        from .dashboard import keep_serving
+        from .dashboard import serve_then_close
 
-        try:
-            keep_serving(view.dashboard, args.rerun_linger, lambda line: print(line, flush=True))
-        finally:
-            view.dashboard.close()
-    return 1 if trace.error else 0
+        serve_then_close(view.dashboard, args.rerun_linger, code)
+    return code
 
 
 def _rerun_view(args: argparse.Namespace):
