@@ -6,8 +6,8 @@ instruction limits. Statecharts (``*.fsm.lua``), robot descriptions (``.urdf``),
 plug-ins (entry point group ``etasl.upload_files``: e.g. etasl.pbd's trajectory models ``*.pbd.json``
 and demonstrations ``*.demo.json``, each of which refits the model it names before the task reads it)
 are not task files, nor are the files that ``settings.crospi`` names (a crospi task's setup, task list
-and Lua robot specification). Nothing here executes Python from a file. The build runs in the context's own worker process, so a build that crashes or hangs takes
-nothing else with it.
+and Lua robot specification). Nothing here executes Python from a file. The build runs in the
+context's own worker process, so a build that crashes or hangs takes nothing else with it.
 """
 
 from __future__ import annotations

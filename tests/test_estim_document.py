@@ -71,7 +71,7 @@ def refused(doc: dict) -> str:
 def test_an_unknown_section_is_refused():
     doc = conveyor_document()
     doc["extensions"]["nope"] = []
-    assert refused(doc) == "extensions.nope: unknown section; known: collision, estimators"
+    assert refused(doc) == "extensions.nope: unknown section; known: collision, estimators, pbd"
 
 
 def test_a_bad_field_of_an_estimator_is_refused_by_its_path():

@@ -119,5 +119,5 @@ def test_a_lua_spec_starts_on_the_group_it_names_and_reads_each_group_mean(mixtu
     for k in (0, 1):
         np.testing.assert_allclose(outputs[f"m{k + 1}"], mixture.components[k].position(0.5), atol=1e-12)
     spec.write_text(spec.read_text().replace("component = 2", "component = 3"))
-    with pytest.raises(SpecError, match="task.lua:3: DemonstratedTrajectory: component = 3; the model has 2 group.s.: 1 .. 2"):
+    with pytest.raises(SpecError, match="task.lua:3: DemonstratedTrajectory: component = 3; the model has 2 group"):
         load_lua_files([spec], {}, Context(), LuaOptions())

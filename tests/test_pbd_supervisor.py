@@ -308,7 +308,7 @@ def test_a_spec_document_keeps_its_supervisor(mixture):
     (lambda d: d.update(trajectory="other"), "extensions.pbd[0]: DemonstratedTrajectory 'other': the context has no"),
     (lambda d: d.update(component=5), "extensions.pbd[0]: component: expected 0 .. 1, got 5"),
     (lambda d: d.update(period=0), "extensions.pbd[0]: Supervisor: period = 0"),
-    (lambda d: d["model"].update(weights=[1.0]), "extensions.pbd[0].model: trajectory mixture: needs two or more components"),
+    (lambda d: d["model"].update(weights=[1.0]), "extensions.pbd[0].model: trajectory mixture: needs two or more"),
     (lambda d: d["executed"].pop(), "extensions.pbd[0]: TrajectorySupervisor 'demo': executed has 2 value(s)"),
 ])
 def test_a_bad_supervisor_in_a_document_is_refused_naming_the_field(mixture, change, message):

@@ -69,22 +69,25 @@ class TrajectoryMixture:
     def refit(self, demonstrations) -> "TrajectoryModel | TrajectoryMixture":
         """The fit of the groups' demonstrations and new ones, grouped again (the new ones may join a
         group, or make one group fit better than two)."""
-        records = [c.record for c in self.components]
-        if any(r is None for r in records):
-            raise SpecError("trajectory mixture: a component does not hold its demonstrations, so it cannot be refitted")
-        first, record = self.components[0], records[0]
-        assert record is not None
-        vectors = np.concatenate([r.vectors for r in records if r is not None])
-        durations = [c.durations for c in self.components]
-        kept = np.concatenate([d for d in durations if d is not None]) if all(d is not None for d in durations) else None
-        old = DemonstrationSet(first.knots, np.stack([unstack(v, first.dof) for v in vectors]),
-                               kept if kept is not None else np.ones(vectors.shape[0]), record.path_length)
+        first, record = self.components[0], self.components[0].record
+        if record is None or any(c.record is None for c in self.components):
+            raise SpecError("trajectory mixture: a group does not hold its demonstrations, so it cannot be refitted")
         new = _prepared(list(demonstrations), first.n_points, record.path_length)
         if new.dof != first.dof:
             raise SpecError(f"refit: the new demonstrations have {new.dof} dof, the model {first.dof}")
-        both = DemonstrationSet(old.s, np.concatenate([old.samples, new.samples]),
-                                np.concatenate([old.durations, new.durations]), old.path_length)
+        old = [_demonstrations_of(c) for c in self.components]
+        both = DemonstrationSet(first.knots, np.concatenate([d.samples for d in old] + [new.samples]),
+                                np.concatenate([d.durations for d in old] + [new.durations]), record.path_length)
         return fit_mixture(both, record.n_modes, record.explained, first.method)
+
+
+def _demonstrations_of(model: TrajectoryModel) -> DemonstrationSet:
+    """The demonstrations a model was fitted to (durations 1 s where it kept none)."""
+    assert model.record is not None
+    vectors = model.record.vectors
+    durations = model.durations if model.durations is not None else np.ones(vectors.shape[0])
+    return DemonstrationSet(model.knots, np.stack([unstack(v, model.dof) for v in vectors]), durations,
+                            model.record.path_length)
 
 
 def fit_mixture(demonstrations: DemonstrationSet, n_modes: int | str | None = "auto",

@@ -6,7 +6,8 @@ trajectory, tells the task how consistent it is with the model, and for demonstr
 hook), so every controller that runs the spec (``etasl simulate``, a statechart, a service context)
 runs a Supervisor of its own. ``Supervisor`` itself is also a ``before_tick`` hook of etasl.sim.simulate.
 
-Each tick it records the robot's position p (the ``executed`` expression, or ``observe(controller)``) and the trajectory's progress s (its progress variable);
+Each tick it records the robot's position p (the ``executed`` expression, or ``observe(controller)``)
+and the trajectory's progress s (its progress variable);
 every ``period`` seconds it resamples the executed part at the model's knots s_0 .. s_K <= s (linear
 interpolation in s), and for each component k computes, under the component's prior predictive
 (x ~ N(0, I)),
@@ -123,7 +124,8 @@ class Supervisor:
         if switched or self.update_shape:
             self._update_shape(controller, scores[best][2], switched)
         consistency = float(np.clip(scores[best][1], 0.0, MAX_LIMIT))
-        controller.set_input(self.trajectory.consistency_input, consistency, limits={"*": InputLimit(MAX_LIMIT, MAX_LIMIT)})
+        controller.set_input(self.trajectory.consistency_input, consistency,
+                             limits={"*": InputLimit(MAX_LIMIT, MAX_LIMIT)})
         verdict = Verdict(controller.time, best, consistency, tuple(ll for ll, _, _ in scores), s.size, switched)
         self.verdicts.append(verdict)
         return verdict

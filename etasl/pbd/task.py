@@ -148,12 +148,12 @@ def declared_trajectory(ctx: Context, name: str, model: TrajectoryModel | Trajec
     shape = tuple(ctx.variables[v].expr for v in shape_names)
     s = ctx.variables[f"{name}:s"].expr
     selection = tuple(as_double(ctx.inputs[i].expr, i) for i in selection_inputs)
+    consistency = as_double(ctx.inputs[f"{name}:consistency"].expr, "consistency")
     components = model.components if isinstance(model, TrajectoryMixture) else (model,)
     return DemonstratedTrajectory(name, model, shape, shape_names, s, f"{name}:s",
                                   _position(components, s, shape, selection), mean_inputs, whitening,
-                                  f"{name}:duration", float(start_time), as_double(ctx.inputs[f"{name}:consistency"].expr,
-                                                                                   "consistency"),
-                                  f"{name}:consistency", selection, selection_inputs, component)
+                                  f"{name}:duration", float(start_time), consistency, f"{name}:consistency",
+                                  selection, selection_inputs, component)
 
 
 def _selection(ctx: Context, name: str, model, component: int | None) -> tuple[int, tuple, tuple]:
