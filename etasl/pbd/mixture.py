@@ -26,10 +26,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SpecError
-from .demonstrations import DemonstrationSet
+from .demonstrations import DemonstrationSet, unstack
 from .ppca import DEFAULT_EXPLAINED, sample_eigen
 from .predictive import _modes
-from .trajectory import TrajectoryModel
+from .trajectory import TrajectoryModel, _prepared
 
 MIN_GROUP = 3
 
@@ -65,6 +65,29 @@ class TrajectoryMixture:
     def n_modes(self) -> int:
         """The shape parameters a task declares: as many as the component with the most modes."""
         return max(c.n_modes for c in self.components)
+
+    def refit(self, demonstrations) -> "TrajectoryModel | TrajectoryMixture":
+        """The fit of the groups' demonstrations and new ones, grouped again (the new ones may join a
+        group, or make one group fit better than two)."""
+        first, record = self.components[0], self.components[0].record
+        if record is None or any(c.record is None for c in self.components):
+            raise SpecError("trajectory mixture: a group does not hold its demonstrations, so it cannot be refitted")
+        new = _prepared(list(demonstrations), first.n_points, record.path_length)
+        if new.dof != first.dof:
+            raise SpecError(f"refit: the new demonstrations have {new.dof} dof, the model {first.dof}")
+        old = [_demonstrations_of(c) for c in self.components]
+        both = DemonstrationSet(first.knots, np.concatenate([d.samples for d in old] + [new.samples]),
+                                np.concatenate([d.durations for d in old] + [new.durations]), record.path_length)
+        return fit_mixture(both, record.n_modes, record.explained, first.method)
+
+
+def _demonstrations_of(model: TrajectoryModel) -> DemonstrationSet:
+    """The demonstrations a model was fitted to (durations 1 s where it kept none)."""
+    assert model.record is not None
+    vectors = model.record.vectors
+    durations = model.durations if model.durations is not None else np.ones(vectors.shape[0])
+    return DemonstrationSet(model.knots, np.stack([unstack(v, model.dof) for v in vectors]), durations,
+                            model.record.path_length)
 
 
 def fit_mixture(demonstrations: DemonstrationSet, n_modes: int | str | None = "auto",

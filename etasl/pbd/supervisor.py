@@ -2,8 +2,12 @@
 trajectory, tells the task how consistent it is with the model, and for demonstrations in groups
 (a TrajectoryMixture) follows the group nearest the executed part.
 
-Each tick (a ``before_tick`` hook of etasl.sim.simulate or fsm.coordinator.simulate) it records the
-robot's position p (``observe(controller)``) and the trajectory's progress s (its progress variable);
+:func:`supervise` declares it in a spec: a provider (``Spec.providers``, the core's per-tick plug-in
+hook), so every controller that runs the spec (``etasl simulate``, a statechart, a service context)
+runs a Supervisor of its own. ``Supervisor`` itself is also a ``before_tick`` hook of etasl.sim.simulate.
+
+Each tick it records the robot's position p (the ``executed`` expression, or ``observe(controller)``)
+and the trajectory's progress s (its progress variable);
 every ``period`` seconds it resamples the executed part at the model's knots s_0 .. s_K <= s (linear
 interpolation in s), and for each component k computes, under the component's prior predictive
 (x ~ N(0, I)),
@@ -25,13 +29,19 @@ tracking constraint catches up). ``update_shape=True`` does the last every perio
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
+import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import linalg
 
 from ..errors import SpecError
+from ..expr import Double, Expr, Vector
+from ..expr.evaluate import expand_aux
+from ..expr.types import type_name
 from ..inputs import MAX_LIMIT, InputLimit
 from .estimation import noise_covariance
 from .mixture import TrajectoryMixture
@@ -57,7 +67,7 @@ class Verdict:
 class Supervisor:
     """A ``before_tick`` hook that supervises one DemonstratedTrajectory (see the module)."""
 
-    def __init__(self, trajectory: DemonstratedTrajectory, observe: Callable[[object], Sequence[float]],
+    def __init__(self, trajectory: DemonstratedTrajectory, observe: Callable[[object], ArrayLike],
                  period: float = 0.1, probability: float = 0.99, noise: float = 0.0, update_shape: bool = False):
         if trajectory.progress_name is None:
             raise SpecError(f"Supervisor '{trajectory.name}': needs the trajectory's progress variable "
@@ -69,10 +79,13 @@ class Supervisor:
         self.trajectory, self.observe, self.period = trajectory, observe, float(period)
         self.probability, self.noise, self.update_shape = float(probability), float(noise), update_shape
         self.component = trajectory.component
+        model = trajectory.components[0]  # the bounds now, not in a tick: scipy.stats takes 0.3 s to import
+        self.bounds = [chi2_quantile(self.probability, k * model.dof) for k in range(1, model.n_points + 1)]
         self.next_time: float | None = None
         self.progress: list[float] = []
         self.positions: list[np.ndarray] = []
         self.verdicts: list[Verdict] = []
+        self.warnings: list[str] = []
 
     # --- the hook -------------------------------------------------------------------------------
     def __call__(self, controller) -> None:
@@ -109,9 +122,10 @@ class Supervisor:
         if switched:
             self._select(controller, best)
         if switched or self.update_shape:
-            update_posterior(controller, self.trajectory, scores[best][2], set_state=switched, set_duration=False)
+            self._update_shape(controller, scores[best][2], switched)
         consistency = float(np.clip(scores[best][1], 0.0, MAX_LIMIT))
-        controller.set_input(self.trajectory.consistency_input, consistency, limits={"*": InputLimit(MAX_LIMIT, MAX_LIMIT)})
+        controller.set_input(self.trajectory.consistency_input, consistency,
+                             limits={"*": InputLimit(MAX_LIMIT, MAX_LIMIT)})
         verdict = Verdict(controller.time, best, consistency, tuple(ll for ll, _, _ in scores), s.size, switched)
         self.verdicts.append(verdict)
         return verdict
@@ -131,7 +145,15 @@ class Supervisor:
         posterior = condition(rows, residual, r, Gaussian(np.zeros(model.n_modes), np.eye(model.n_modes)))
         mean, cov = np.zeros(q), np.eye(q)
         mean[:model.n_modes], cov[:model.n_modes, :model.n_modes] = posterior.mean, posterior.covariance
-        return ll, nis / chi2_quantile(self.probability, residual.size), Gaussian(mean, cov)
+        return ll, nis / self.bounds[s.size - 1], Gaussian(mean, cov)
+
+    def _update_shape(self, controller, posterior: Gaussian, switched: bool) -> None:
+        """The shape given the executed part; one the task cannot take (a std near 0) is skipped and
+        kept in ``warnings``: a running task goes on with its shape, the consistency still counts."""
+        try:
+            update_posterior(controller, self.trajectory, posterior, set_state=switched, set_duration=False)
+        except SpecError as error:
+            self.warnings.append(f"t = {controller.time:.3f} s: {error}")
 
     def _select(self, controller, component: int) -> None:
         t = self.trajectory
@@ -141,3 +163,72 @@ class Supervisor:
         if t.duration_input is not None and duration is not None:
             controller.set_input(t.duration_input, float(duration))
         self.component = component
+
+
+# --- in a spec: a provider ----------------------------------------------------------------------
+
+
+def supervise(ctx: Any, trajectory: DemonstratedTrajectory, executed: Vector | Sequence[Double],
+              period: float = 0.1, probability: float = 0.99) -> "Supervision":
+    """Supervises ``trajectory`` in every run of the spec ``ctx``: ``executed`` is the robot's
+    position in the model's space (e.g. the end effector's origin), compared with the model."""
+    where = f"TrajectorySupervisor '{trajectory.name}'"
+    parts = _parts(executed, where)
+    if len(parts) != trajectory.components[0].dof:
+        raise SpecError(f"{where}: executed has {len(parts)} value(s); the model has "
+                        f"{trajectory.components[0].dof} dof")
+    for part in parts:
+        ctx._check_variables_known(part, f"{where}: executed")
+    Supervisor(trajectory, lambda c: (), period, probability)  # checks the options now, at the spec
+    return ctx.add_provider(Supervision(trajectory, tuple(parts), float(period), float(probability)))
+
+
+def _parts(executed: Any, where: str) -> list[Double]:
+    if isinstance(executed, Vector):
+        return [executed.x(), executed.y(), executed.z()]
+    if isinstance(executed, Expr) or not isinstance(executed, (list, tuple)):
+        raise SpecError(f"{where}: executed must be a Vector or a list of scalar expressions, got "
+                        f"{type_name(executed)}")
+    if not all(isinstance(e, Double) for e in executed):
+        raise SpecError(f"{where}: executed must be a list of scalar expressions")
+    return list(executed)
+
+
+class Supervision:
+    """A spec's provider (``update(controller)`` before each evaluation): one Supervisor per
+    controller that runs the spec, so two runs of one spec keep apart what they executed."""
+
+    def __init__(self, trajectory: DemonstratedTrajectory, executed: tuple[Double, ...], period: float,
+                 probability: float):
+        self.trajectory, self.executed = trajectory, executed
+        self.period, self.probability = period, probability
+        self._runs: weakref.WeakKeyDictionary[Any, Supervisor] = weakref.WeakKeyDictionary()
+
+    def update(self, controller: Any) -> None:
+        supervisor = self._runs.get(controller)
+        if supervisor is None:
+            observe = ExecutedPosition(self.executed, controller.layout, self.trajectory.name)
+            supervisor = self._runs[controller] = Supervisor(self.trajectory, observe, self.period, self.probability)
+        supervisor(controller)
+
+    def supervisor_of(self, controller: Any) -> Supervisor | None:
+        """The Supervisor of a run (None before its first tick)."""
+        return self._runs.get(controller)
+
+    def __repr__(self) -> str:
+        return f"Supervision({self.trajectory.name})"
+
+
+class ExecutedPosition:
+    """The executed position, compiled once over the controller's state z (one CasADi call a tick)."""
+
+    def __init__(self, parts: tuple[Double, ...], layout: Any, name: str):
+        sx = ca.vertcat(*(expand_aux(p.sx, tuple(a for a in p.aux if a.kind == "constant")) for p in parts))
+        unknown = sorted({s.name() for s in ca.symvar(sx)} - set(layout.index))
+        if unknown:
+            raise SpecError(f"TrajectorySupervisor '{name}': executed depends on {unknown[0]!r}, which the running "
+                            "task does not hold (an initial_value?); use robot and feature variables, time, inputs")
+        self.function = ca.Function("executed", [layout.z], [ca.densify(sx)])
+
+    def __call__(self, controller: Any) -> np.ndarray:
+        return np.array(self.function(controller.z), dtype=float).reshape(-1)

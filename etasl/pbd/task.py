@@ -34,9 +34,10 @@ trajectory at other progress values (e.g. to keep points of the trajectory away 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Any, Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import linalg
 
 from ..context import Context
@@ -79,9 +80,15 @@ class DemonstratedTrajectory:
         """p(s, x) at another progress value or expression (the same shape parameters)."""
         return _position(self.components, s, self.shape, self.selection)
 
-    def mean(self, s) -> Vector | list[Double]:
-        """b(s): the mean trajectory (of the selected component) at a progress value or expression."""
-        return _position(self.components, s, None, self.selection)
+    def mean(self, s, component: int | None = None) -> Vector | list[Double]:
+        """b(s): the mean trajectory (of the selected component, or of ``component``) at a progress
+        value or expression."""
+        if component is None:
+            return _position(self.components, s, None, self.selection)
+        if isinstance(component, bool) or not 0 <= component < len(self.components):
+            raise SpecError(f"DemonstratedTrajectory '{self.name}': component = {component!r}; valid: 0 .. "
+                            f"{len(self.components) - 1}")
+        return self.components[component].expression(s, None)
 
     def points(self, count: int) -> list[tuple[float, Vector | list[Double]]]:
         """(s_k, p(s_k, x)) at ``count`` evenly spaced progress values in [0, 1]."""
@@ -119,6 +126,34 @@ def demonstrated_trajectory(ctx: Context, name: str, model: TrajectoryModel | Tr
     return DemonstratedTrajectory(name, model, tuple(shape), tuple(shape_names), s, s_name, position,
                                   tuple(mean_inputs), whitening_inputs, duration_input, float(start_time),
                                   consistency, consistency_input, selection, selection_inputs, chosen)
+
+
+def declared_trajectory(ctx: Context, name: str, model: TrajectoryModel | TrajectoryMixture, component: int = 0,
+                        start_time: float = 0.0) -> DemonstratedTrajectory:
+    """The trajectory :func:`demonstrated_trajectory` declared in ``ctx`` with a progress variable,
+    found again by its names (a spec document read back holds its variables and inputs, not the
+    Python object); a SpecError names what the context lacks."""
+    q = model.n_modes
+    shape_names = tuple(f"{name}:x{j + 1}" for j in range(q))
+    mean_inputs = tuple(f"{name}:prior_mean_{j + 1}" for j in range(q))
+    whitening = {(i, j): f"{name}:whitening_{i + 1}_{j + 1}" for i in range(q) for j in range(i, q)}
+    n = model.n_components if isinstance(model, TrajectoryMixture) else 0
+    selection_inputs = tuple(f"{name}:component_{k + 1}" for k in range(n))
+    inputs = (*mean_inputs, *whitening.values(), f"{name}:duration", f"{name}:consistency", *selection_inputs)
+    missing = [v for v in (*shape_names, f"{name}:s") if v not in ctx.variables] + [i for i in inputs
+                                                                                   if i not in ctx.inputs]
+    if missing:
+        raise SpecError(f"DemonstratedTrajectory '{name}': the context has no {missing[0]!r} (declared by "
+                        "demonstrated_trajectory with this model and a duration)")
+    shape = tuple(ctx.variables[v].expr for v in shape_names)
+    s = ctx.variables[f"{name}:s"].expr
+    selection = tuple(as_double(ctx.inputs[i].expr, i) for i in selection_inputs)
+    consistency = as_double(ctx.inputs[f"{name}:consistency"].expr, "consistency")
+    components = model.components if isinstance(model, TrajectoryMixture) else (model,)
+    return DemonstratedTrajectory(name, model, shape, shape_names, s, f"{name}:s",
+                                  _position(components, s, shape, selection), mean_inputs, whitening,
+                                  f"{name}:duration", float(start_time), consistency, f"{name}:consistency",
+                                  selection, selection_inputs, component)
 
 
 def _selection(ctx: Context, name: str, model, component: int | None) -> tuple[int, tuple, tuple]:
@@ -235,22 +270,30 @@ def update_posterior(controller, trajectory: DemonstratedTrajectory, estimate: S
 
 
 def estimating_hook(trajectory: DemonstratedTrajectory, estimator: OnlineShapeEstimator,
-                    observe: Callable[[object], Sequence[float]], period: float,
-                    set_state: bool = False) -> Callable[[object, object], None]:
+                    observe: Callable[[object], ArrayLike], period: float,
+                    set_state: bool = False) -> "EstimatingHook":
     """An ``on_tick`` callback for etasl.sim.simulate: each tick it observes ``observe(controller)``
     (e.g. a measured position), and every ``period`` seconds it re-estimates and calls
     :func:`update_posterior`. The estimates are kept in the callback's ``estimates`` list."""
     if not (np.isfinite(period) and period > 0):
         raise SpecError(f"estimating_hook: period = {period} must be > 0")
-    state = {"next": estimator.start_time + period}
+    return EstimatingHook(trajectory, estimator, observe, period, set_state)
 
-    def on_tick(controller, result) -> None:
-        estimator.observe(controller.time, observe(controller))
-        if controller.time + 1e-12 >= state["next"]:
-            estimate = estimator.estimate()
-            update_posterior(controller, trajectory, estimate, set_state=set_state)
-            on_tick.estimates.append((controller.time, estimate))
-            state["next"] += period
 
-    on_tick.estimates = []
-    return on_tick
+class EstimatingHook:
+    """See :func:`estimating_hook`; ``estimates`` holds (time, ShapeEstimate) of each re-estimation."""
+
+    def __init__(self, trajectory: DemonstratedTrajectory, estimator: OnlineShapeEstimator,
+                 observe: Callable[[object], ArrayLike], period: float, set_state: bool):
+        self.trajectory, self.estimator, self.observe = trajectory, estimator, observe
+        self.period, self.set_state = period, set_state
+        self.next = estimator.start_time + period
+        self.estimates: list[tuple[float, ShapeEstimate]] = []
+
+    def __call__(self, controller: Any, result: Any) -> None:
+        self.estimator.observe(controller.time, self.observe(controller))
+        if controller.time + 1e-12 >= self.next:
+            estimate = self.estimator.estimate()
+            update_posterior(controller, self.trajectory, estimate, set_state=self.set_state)
+            self.estimates.append((controller.time, estimate))
+            self.next += self.period
