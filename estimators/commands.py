@@ -112,7 +112,7 @@ def _start(path: str, spec):
 
 def run_calibrate(args: argparse.Namespace) -> int:
     from .data import load_data
-    from .progress import ProgressBar
+    from etasl.progress import Progress
 
     if args.rerun is not None:
         from etasl.dashboard import rerun_target
@@ -120,7 +120,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
         rerun_target(args.rerun)  # a bad target is refused before the work
     _default_out(args, "_result.json")
     spec = _run_time(_load(args), args)
-    bar = ProgressBar("calibrate") if _show_progress(args) else None
+    bar = Progress("calibrate") if _show_progress(args) else None
     if bar:
         bar(0.0, f"reading {args.data}")
     data = load_data(spec, args.data)
@@ -135,7 +135,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
         from .online import filter_data
         from .plot import plot_estimates
 
-        plot_bar = ProgressBar("plot     ") if bar else None
+        plot_bar = Progress("plot") if bar else None
         history = filter_data(spec, data, progress=(lambda f: plot_bar(f, "recursive estimates")) if plot_bar else None)
         plot_estimates(history, args.plot, truth=_numbers(args.truth, "--truth") or None, final=result.estimates,
                        title=f"estimator {spec.name}")

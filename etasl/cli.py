@@ -30,23 +30,27 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _run_simulation(args: argparse.Namespace) -> int:
     from .controller import ControllerSettings
-    from .sim import print_progress, simulate
+    from .progress import Progress
+    from .sim import simulate
     from .specfile import load_spec_files, parse_settings
 
     ctx = load_spec_files(args.spec, parse_settings(args.set), lua_options=_lua_options(args))
     settings = ControllerSettings(backend=args.backend, regularization=args.regularization, native=args.native)
-    show_progress = sys.stderr.isatty() and args.duration / args.dt > 2000
+    bar = Progress("simulate") if sys.stderr.isatty() and args.duration / args.dt > 2000 else None
     coordination = args.coordination(args, ctx) if args.coordination else None  # e.g. etasl.fsm's --fsm
     coordinate = coordination.coordinate if coordination else None
     view = _rerun_view(args)  # --rerun
     hooks = {"before_tick": view.before_tick, "on_tick": view.on_tick} if view else {}
     try:
-        trace = simulate(ctx, args.duration, args.dt, settings, progress=print_progress if show_progress else None,
+        trace = simulate(ctx, args.duration, args.dt, settings, progress=bar,
                          coordination=view.coordinated(coordinate) if view and coordinate else coordinate, **hooks)
     except BaseException:
         if view:
             view.dashboard.close()
         raise
+    finally:
+        if bar:
+            bar.close()
     if args.out:
         trace.write(args.out)
     for warning in trace.warnings:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Protocol
@@ -208,13 +207,3 @@ def _start(coordination, controller: TaskController, trace: Trace) -> Coordinati
     coordinator.start()
     trace.fsm_state = []
     return coordinator
-
-
-def print_progress(fraction: float) -> None:
-    """A one-line progress bar on stderr."""
-    width = 40
-    filled = int(width * fraction)
-    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {100 * fraction:5.1f}%")
-    if fraction >= 1.0:
-        sys.stderr.write("\n")
-    sys.stderr.flush()

@@ -47,7 +47,7 @@ def test_simulate_then_calibrate_writes_the_result_and_the_plot(tmp_path, capsys
     for name, truth in (("table_height", 0.2), ("table_angle1", 0.2), ("table_angle2", -0.2)):
         assert abs(result["estimates"][name] - truth) < 3 * result["std"][name]
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "calibrate [" in captured.err and "100.0%" in captured.err  # the progress bar
+    assert "calibrate: 100%|" in captured.err  # the progress bar (tqdm)
     assert "table_height =" in captured.out and "consistent" in captured.out
 
 
