@@ -12,31 +12,20 @@ problem is reported with its row (1-based, as counted below the header) and colu
 from __future__ import annotations
 
 import csv
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
+from etasl import table
+from etasl.table import Table
+
 from . import geometry
 from .errors import DataError
 from .spec import EstimatorSpec, Measurement
 
 TIME = "time"
-
-
-@dataclass
-class Table:
-    """Columns of floats with a null mask each (True where the cell is empty)."""
-
-    columns: dict[str, np.ndarray]
-    nulls: dict[str, np.ndarray]
-    source: str
-
-    @property
-    def n_rows(self) -> int:
-        return len(next(iter(self.columns.values()))) if self.columns else 0
 
 
 @dataclass
@@ -72,80 +61,11 @@ class MeasurementData:
 
 # --- reading ------------------------------------------------------------------------------------
 def read_table(path: str | Path) -> Table:
-    """A CSV (.csv) or Parquet (.parquet, .pq) file as float columns with null masks."""
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: no such data file")
-    if path.suffix.lower() in (".parquet", ".pq"):
-        return _read_parquet(path)
-    if path.suffix.lower() in (".csv", ".txt"):
-        return _read_csv(path)
-    raise DataError(f"{path}: unknown data file type {path.suffix!r}; expected .csv or .parquet")
-
-
-def _read_csv(path: Path) -> Table:
-    with path.open(newline="") as handle:
-        reader = csv.reader(handle)
-        header = next(reader, None)
-        if not header:
-            raise DataError(f"{path}: the file is empty (expected a header line with the column names)")
-        header = [h.strip() for h in header]
-        _check_header(header, str(path))
-        cells: list[list[str]] = [[] for _ in header]
-        for row_number, row in enumerate(reader, start=1):
-            if not row:
-                continue
-            if len(row) != len(header):
-                raise DataError(f"{path}: row {row_number} (line {row_number + 1}) has {len(row)} cells; the header "
-                                f"has {len(header)}")
-            for column, cell in zip(cells, row):
-                column.append(cell.strip())
-    columns, nulls = {}, {}
-    for name, raw in zip(header, cells):
-        columns[name], nulls[name] = _parse_column(raw, name, str(path))
-    return Table(columns, nulls, str(path))
-
-
-def _parse_column(raw: list[str], name: str, source: str) -> tuple[np.ndarray, np.ndarray]:
-    null = np.array([c == "" for c in raw], dtype=bool)
-    values = np.full(len(raw), np.nan)
-    for k, cell in enumerate(raw):
-        if cell == "":
-            continue
-        try:
-            values[k] = float(cell)
-        except ValueError:
-            raise DataError(f"{source}: row {k + 1}, column '{name}': {cell!r} is not a number") from None
-    return values, null
-
-
-def _read_parquet(path: Path) -> Table:
+    """A CSV (.csv) or Parquet (.parquet, .pq) file as float columns with null masks (etasl.table)."""
     try:
-        import pyarrow.parquet as pq
-        import pyarrow.types as pat
-    except ImportError:  # pragma: no cover - depends on the installation
-        raise DataError(f"{path}: reading Parquet needs the package pyarrow") from None
-    table = pq.read_table(path)
-    header = list(table.column_names)
-    _check_header(header, str(path))
-    columns, nulls = {}, {}
-    for name in header:
-        column = table.column(name)
-        if not (pat.is_floating(column.type) or pat.is_integer(column.type)):
-            raise DataError(f"{path}: column '{name}' has type {column.type}; expected numbers")
-        nulls[name] = np.asarray(column.is_null().to_numpy(zero_copy_only=False), dtype=bool)
-        columns[name] = np.asarray(column.cast("double").fill_null(math.nan).to_numpy(), dtype=float)
-    return Table(columns, nulls, str(path))
-
-
-def _check_header(header: list[str], source: str) -> None:
-    seen: set[str] = set()
-    for k, name in enumerate(header, start=1):
-        if not name:
-            raise DataError(f"{source}: column {k} has no name")
-        if name in seen:
-            raise DataError(f"{source}: column '{name}' appears twice")
-        seen.add(name)
+        return table.read_table(path)
+    except table.TableError as error:
+        raise DataError(str(error)) from None
 
 
 # --- checking -----------------------------------------------------------------------------------

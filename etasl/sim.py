@@ -56,6 +56,16 @@ class SimulatedRobot:
         return self.q
 
 
+TEXT_COLUMNS = ("events", "fsm_state")  # the trace file's columns that are not numbers
+
+
+def read_trace(path: str | Path) -> dict[str, np.ndarray]:
+    """The numeric columns of a trace file that ``Trace.write_csv`` wrote (etasl.table: CSV or Parquet)."""
+    from .table import read_table
+
+    return read_table(path, skip=TEXT_COLUMNS).columns
+
+
 @dataclass
 class Trace:
     """One row per tick: time, robot and feature variables, scalar outputs, the events of that tick."""

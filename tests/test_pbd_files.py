@@ -108,11 +108,21 @@ def test_a_model_file_that_is_not_text_is_refused(tmp_path):
         read_model(path)
 
 
-def test_bad_csv_demonstrations_are_refused_with_file_and_line(tmp_path):
+def test_bad_csv_demonstrations_are_refused_with_file_row_and_column(tmp_path):
     path = tmp_path / "d.csv"
     path.write_text("time,x\n0,1\n0.1,oops\n")
-    with pytest.raises(SpecError, match=r"d.csv:3: column 'x': 'oops' is not a number"):
+    with pytest.raises(SpecError, match=r"d.csv: row 2, column 'x': 'oops' is not a number"):
         read_demonstration(path, None)
+    path.write_text("time,x\n0,1\n0.1,\n")
+    with pytest.raises(SpecError, match=r"d.csv: row 2, column 'x' is empty; a demonstration needs a finite number"):
+        read_demonstration(path, None)
+    path.write_text("time,x\n0,1\n0.1,inf\n")
+    with pytest.raises(SpecError, match=r"d.csv: row 2, column 'x' is inf"):
+        read_demonstration(path, None)
+    path.write_text("time,x\n0,1\n0.1\n")
+    with pytest.raises(SpecError, match=r"d.csv: row 2 \(line 3\) has 1 cells; the header has 2"):
+        read_demonstration(path, None)
+    path.write_text("time,x\n0,1\n0.1,2\n")
     with pytest.raises(SpecError, match=r"d.csv:1: no column 'y'; the columns are time, x"):
         read_demonstration(path, ["y"])
     path.write_text("t,x\n0,1\n")
@@ -124,6 +134,24 @@ def test_bad_csv_demonstrations_are_refused_with_file_and_line(tmp_path):
     path.write_text("\ufefftime,x\n0,1\n0.1,2\n\n")  # a spreadsheet's byte order mark, a blank last line
     np.testing.assert_array_equal(read_demonstration(path, None).positions, [[1.0], [2.0]])
     assert main(["pbd", "fit", str(path), "--out", str(tmp_path / "m.json")]) == 2  # not a .pbd.json name
+
+
+def test_a_parquet_demonstration_reads_as_its_csv_twin(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    (tmp_path / "d.csv").write_text("time,x,y\n0,1,5\n0.1,2,6\n0.3,4,7\n")
+    pq.write_table(pa.table({"time": [0.0, 0.1, 0.3], "x": [1, 2, 4], "y": [5.0, 6.0, 7.0]}), tmp_path / "d.parquet")
+    csv, parquet = (read_demonstration(tmp_path / name, ["y", "x"]) for name in ("d.csv", "d.parquet"))
+    np.testing.assert_array_equal(parquet.time, csv.time)
+    np.testing.assert_array_equal(parquet.positions, [[5.0, 1.0], [6.0, 2.0], [7.0, 4.0]])
+    np.testing.assert_array_equal(parquet.positions, csv.positions)
+    pq.write_table(pa.table({"time": [0.0, 0.1], "x": pa.array([1.0, None])}), tmp_path / "gap.parquet")
+    with pytest.raises(SpecError, match=r"gap.parquet: row 2, column 'x' is empty"):
+        read_demonstration(tmp_path / "gap.parquet", None)
+    pq.write_table(pa.table({"time": [0.0, 0.1], "x": ["a", "b"]}), tmp_path / "text.parquet")
+    with pytest.raises(SpecError, match=r"text.parquet: column 'x' has type string; expected numbers"):
+        read_demonstration(tmp_path / "text.parquet", None)
 
 
 def test_the_lua_twin_gives_the_same_document_as_the_python_example(fitted):

@@ -1,8 +1,8 @@
-"""``etasl pbd fit``: a trajectory model from demonstrations in CSV files, written as a model file;
+"""``etasl pbd fit``: a trajectory model from demonstrations in CSV or Parquet files, written as a model file;
 ``etasl pbd refit``: a model refitted with new demonstrations; ``etasl pbd demo``: a CSV demonstration
 as a demonstration file (``*.demo.json``), which refits its model when uploaded with it to the service.
 
-Each CSV file is one demonstration: a header row, then one row per sample with a ``time`` column and
+Each CSV or Parquet file is one demonstration: a header row, then one row per sample with a ``time`` column and
 one column per degree of freedom (``--columns x,y,z``; default: every column but time, in file
 order). The model file (``*.pbd.json``, see :mod:`etasl.pbd.model_file`) is what a Lua spec names in
 ``DemonstratedTrajectory{ model = ... }`` and what is uploaded with it to the service.
@@ -11,13 +11,12 @@ order). The model file (``*.pbd.json``, see :mod:`etasl.pbd.model_file`) is what
 from __future__ import annotations
 
 import argparse
-import csv
-import math
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SpecError
+from ..table import read_table
 from .demonstrations import DEFAULT_POINTS, Demonstration, demonstration, prepare
 from .model_file import DEMONSTRATION_SUFFIX, SUFFIX, dumps_demonstration, read_model, save_model
 from .ppca import DEFAULT_EXPLAINED
@@ -27,12 +26,10 @@ DEFAULT_OUT = Path("out") / f"trajectory{SUFFIX}"  # the model file ``pbd fit`` 
 
 
 def read_demonstration(path: Path, columns: list[str] | None, time_column: str = "time") -> Demonstration:
-    """One demonstration from a CSV file; a SpecError names the file, line and column that are wrong."""
-    rows = _rows(path)
-    if not rows:
-        raise SpecError(f"{path}: empty file; expected a header row ({time_column}, then the degrees of freedom)")
-    header_line, header = rows[0][0], [h.strip() for h in rows[0][1]]
-    where = f"{path}:{header_line}"
+    """One demonstration from a CSV or Parquet file (etasl.table); a SpecError names the file, row and column."""
+    table = read_table(path)
+    header = list(table.columns)
+    where = f"{path}:1"  # the header line
     if time_column not in header:
         raise SpecError(f"{where}: no column {time_column!r}; the columns are {', '.join(header)}")
     wanted = columns or [h for h in header if h != time_column]
@@ -40,37 +37,18 @@ def read_demonstration(path: Path, columns: list[str] | None, time_column: str =
     if missing or not wanted:
         raise SpecError(f"{where}: no column {missing[0]!r}; the columns are {', '.join(header)}" if missing
                         else f"{where}: no column besides {time_column!r}")
-    indices = [header.index(c) for c in [time_column, *wanted]]
-    values = np.array([[_number(row, index, f"{path}:{line}: column {header[index]!r}") for index in indices]
-                       for line, row in rows[1:]]).reshape(-1, len(indices))
+    values = np.column_stack([table.columns[c] for c in [time_column, *wanted]])
+    bad = np.argwhere(~np.isfinite(values))
+    if bad.size:
+        row, column = (int(i) for i in bad[0])
+        name = [time_column, *wanted][column]
+        what = "is empty" if table.nulls[name][row] else f"is {float(values[row, column])!r}"
+        raise SpecError(f"{path}: row {row + 1}, column {name!r} {what}; a demonstration needs a finite number in "
+                        "every cell")
     try:
         return demonstration(values[:, 0], values[:, 1:])
     except SpecError as error:
         raise SpecError(f"{path}: {error}") from None
-
-
-def _rows(path: Path) -> list[tuple[int, list[str]]]:
-    """(line number, fields) of the rows that are not blank."""
-    try:
-        with path.open(newline="", encoding="utf-8-sig") as f:  # -sig: a spreadsheet's byte order mark
-            reader = csv.reader(f)
-            return [(reader.line_num, row) for row in reader if any(cell.strip() for cell in row)]
-    except OSError as error:
-        raise SpecError(f"{path}: cannot be read: {error.strerror}") from None
-    except (UnicodeDecodeError, csv.Error) as error:
-        raise SpecError(f"{path}: not a CSV text file: {error}") from None
-
-
-def _number(row: list[str], index: int, where: str) -> float:
-    if index >= len(row):
-        raise SpecError(f"{where}: missing value (the row has {len(row)} fields)")
-    try:
-        value = float(row[index])
-    except ValueError:
-        raise SpecError(f"{where}: {row[index]!r} is not a number") from None
-    if not math.isfinite(value):
-        raise SpecError(f"{where}: {row[index]!r} is not a finite number")
-    return value
 
 
 def fit_files(paths: list[Path], columns: list[str] | None = None, n_points: int = DEFAULT_POINTS,
@@ -140,10 +118,10 @@ def add_pbd_commands(commands: argparse._SubParsersAction) -> None:
     pbd = commands.add_parser("pbd", help="programming by demonstration: fit trajectory models",
                               epilog="examples:\n  etasl pbd fit demo1.csv demo2.csv demo3.csv --out reach.pbd.json")
     sub = pbd.add_subparsers(dest="pbd_command", required=True, help="what to do with demonstrations")
-    fit = sub.add_parser("fit", help="fit a trajectory model (pPCA) to demonstrations in CSV files",
+    fit = sub.add_parser("fit", help="fit a trajectory model (pPCA) to demonstrations in CSV or Parquet files",
                          epilog="examples:\n  etasl pbd fit demo1.csv demo2.csv demo3.csv --out reach.pbd.json\n"
                                 "  etasl pbd fit demo*.csv --out reach.pbd.json --columns x,y,z --modes 2 --path-length")
-    fit.add_argument("demonstrations", nargs="+", help="CSV files, one demonstration each: time and the dof columns")
+    fit.add_argument("demonstrations", nargs="+", help="CSV or Parquet files, one demonstration each: time and the dof columns")
     fit.add_argument("--out", help=f"the model file to write, a name ending in {SUFFIX} (default {DEFAULT_OUT})")
     fit.add_argument("--columns", help="the dof columns, comma-separated (default: all but time)")
     fit.add_argument("--points", type=int, default=DEFAULT_POINTS,
@@ -156,18 +134,18 @@ def add_pbd_commands(commands: argparse._SubParsersAction) -> None:
     fit.add_argument("--kind", choices=KINDS, default=KINDS[0],
                      help="predictive (default: what fresh demonstrations look like) or ppca (plain pPCA)")
     fit.set_defaults(run=run_fit)
-    refit = sub.add_parser("refit", help="refit a model file with new demonstrations in CSV files",
+    refit = sub.add_parser("refit", help="refit a model file with new demonstrations in CSV or Parquet files",
                            epilog="examples:\n  etasl pbd refit reach.pbd.json demo4.csv\n"
                                   "  etasl pbd refit reach.pbd.json demo4.csv demo5.csv --out reach2.pbd.json")
     refit.add_argument("model", help=f"the model file ({SUFFIX}, which holds its demonstrations)")
-    refit.add_argument("demonstrations", nargs="+", help="CSV files, one new demonstration each")
+    refit.add_argument("demonstrations", nargs="+", help="CSV or Parquet files, one new demonstration each")
     refit.add_argument("--out", help="the refitted model file (default: the model file itself)")
     refit.add_argument("--columns", help="the dof columns, comma-separated (default: all but time)")
     refit.set_defaults(run=run_refit)
-    demo = sub.add_parser("demo", help=f"a CSV demonstration as a demonstration file ({DEMONSTRATION_SUFFIX}) "
+    demo = sub.add_parser("demo", help=f"a CSV or Parquet demonstration as a demonstration file ({DEMONSTRATION_SUFFIX}) "
                                        "that refits its model when uploaded with it",
                           epilog="examples:\n  etasl pbd demo demo4.csv --model reach.pbd.json")
-    demo.add_argument("demonstration", help="the CSV file: time and the dof columns")
+    demo.add_argument("demonstration", help="the CSV or Parquet file: time and the dof columns")
     demo.add_argument("--model", required=True, help=f"the model file it extends ({SUFFIX}, by its name)")
     demo.add_argument("--out", help=f"the file to write (default: the CSV's name with {DEMONSTRATION_SUFFIX})")
     demo.add_argument("--columns", help="the dof columns, comma-separated (default: all but time)")

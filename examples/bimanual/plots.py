@@ -6,7 +6,6 @@
 Usage: python examples/bimanual/plots.py TRACE.csv [OUTDIR]   (default out/)
 """
 
-import csv
 import sys
 from pathlib import Path
 
@@ -16,14 +15,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from etasl.sim import read_trace  # noqa: E402
+
 sys.path.insert(0, str(Path(__file__).parent))
 from bimanual import CIRCLE_RADIUS, LEFT_CENTER, RIGHT_CENTER  # noqa: E402
-
-
-def read_trace(path: Path) -> dict[str, np.ndarray]:
-    with path.open() as handle:
-        rows = list(csv.DictReader(handle))
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0] if k != "events"}
 
 
 def path_velocity(trace: dict[str, np.ndarray]) -> np.ndarray:

@@ -5,7 +5,6 @@ Usage: etasl simulate examples/pbd/obstacle.py --duration 5 --set obstacle=0 --o
        python examples/pbd/plots.py out/pbd_free.csv out/pbd_obstacle.csv [OUTDIR]   (default out/)
 """
 
-import csv
 import sys
 from pathlib import Path
 
@@ -15,16 +14,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from etasl.sim import read_trace  # noqa: E402
+
 sys.path.insert(0, str(Path(__file__).parent))
 from obstacle import PLANE_NORMAL, PLANE_POINT, demonstrations  # noqa: E402
 
 VIEWS = (("y", "z"), ("y", "x"))
-
-
-def read_trace(path: Path) -> dict[str, np.ndarray]:
-    with path.open() as handle:
-        rows = list(csv.DictReader(handle))
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0] if k != "events"}
 
 
 def plane_height(x):
