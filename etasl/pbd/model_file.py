@@ -14,8 +14,8 @@ the white share); ``fit`` the stacked demonstrations (n x D) and how they were f
 demonstration refits the model (:func:`refit_with`). Version 1 files (plain pPCA, a scalar
 ``ppca.noise_variance``, no ``noise`` and no ``fit``) are read too. A file holds only these numbers:
 reading it interpolates them again (:meth:`TrajectoryModel.from_ppca`), so a file cannot hold an
-inconsistent interpolation. Reading checks every field and names the one that is wrong; it never
-evaluates anything.
+inconsistent interpolation. Reading checks every field (the shapes below, etasl.schema) and names
+the one that is wrong; it never evaluates anything.
 
 A demonstration file names the model file it extends:
 
@@ -30,11 +30,13 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Annotated, Any, Literal, Mapping
 
+import msgspec
 import numpy as np
 
 from ..errors import SpecError
+from ..schema import convert
 from .demonstrations import Demonstration, demonstration
 from .noise import Noise
 from .ppca import PPCAModel
@@ -46,13 +48,71 @@ SUFFIX = ".pbd.json"
 DEMONSTRATION_FORMAT = "etasl-pbd-demonstration"
 DEMONSTRATION_SUFFIX = ".demo.json"
 MAX_BYTES = 16 * 2**20
-_KEYS = ("format", "version", "dof", "method", "knots", "durations", "ppca", "noise", "fit")
-_KEYS_V1 = ("format", "version", "dof", "method", "knots", "durations", "ppca")
-_PPCA_KEYS = ("mean", "modes", "eigenvalues", "n_samples")
-_PPCA_KEYS_V1 = ("mean", "modes", "noise_variance", "eigenvalues", "n_samples")
-_NOISE_KEYS = ("variance", "length", "white")
-_FIT_KEYS = ("kind", "n_modes", "explained", "path_length", "demonstrations")
-_DEMONSTRATION_KEYS = ("format", "version", "model", "time", "positions")
+Positive = Annotated[int, msgspec.Meta(ge=1)]
+Rows = list[list[float]]
+
+
+class _Shape(msgspec.Struct, forbid_unknown_fields=True):
+    """Every field required, none other allowed."""
+
+
+class _Ppca(_Shape):
+    mean: list[float]
+    modes: Rows
+    eigenvalues: list[float]
+    n_samples: Positive
+
+
+class _PpcaV1(_Shape):
+    mean: list[float]
+    modes: Rows
+    noise_variance: float
+    eigenvalues: list[float]
+    n_samples: Positive
+
+
+class _Noise(_Shape):
+    variance: list[float]
+    length: float
+    white: float
+
+
+class _Fit(_Shape):
+    kind: Literal[KINDS]  # type: ignore[valid-type]
+    n_modes: Literal["auto"] | Annotated[int, msgspec.Meta(ge=0)] | None
+    explained: float
+    path_length: bool
+    demonstrations: Rows
+
+
+class _Model(_Shape):
+    format: str
+    version: int
+    dof: Positive
+    method: Literal[METHODS]  # type: ignore[valid-type]
+    knots: list[float]
+    durations: list[float] | None
+    ppca: _Ppca
+    noise: _Noise
+    fit: _Fit | None
+
+
+class _ModelV1(_Shape):
+    format: str
+    version: int
+    dof: Positive
+    method: Literal[METHODS]  # type: ignore[valid-type]
+    knots: list[float]
+    durations: list[float] | None
+    ppca: _PpcaV1
+
+
+class _DemonstrationFile(_Shape):
+    format: str
+    version: int
+    model: str
+    time: list[float]
+    positions: Rows
 
 
 def dumps_model(model: TrajectoryModel) -> str:
@@ -105,45 +165,43 @@ def loads_model(text: str, where: str = "the model") -> TrajectoryModel:
     if isinstance(data, dict) and (data.get("format") != FORMAT or version not in (1, VERSION)):
         raise SpecError(f"{where}: format {data.get('format')!r} version {version!r}; expected {FORMAT!r} version "
                         f"{VERSION}")
-    d = _fields(data, where, _KEYS_V1 if version == 1 else _KEYS)
-    dof = _integer(d["dof"], f"{where}: dof", 1)
-    if d["method"] not in METHODS:
-        raise SpecError(f"{where}: method = {d['method']!r}; valid: {', '.join(METHODS)}")
-    knots = _array(d["knots"], f"{where}: knots", 1)
-    durations = None if d["durations"] is None else _array(d["durations"], f"{where}: durations", 1)
+    d = convert(data, _ModelV1 if version == 1 else _Model, where, sep=": ")
+    knots = _array(d.knots, f"{where}: knots", 1)
+    durations = None if d.durations is None else _array(d.durations, f"{where}: durations", 1)
     if durations is not None and not (durations.size and np.all(durations > 0)):
         raise SpecError(f"{where}: durations: expected null or a non-empty array of durations > 0")
-    p = _fields(d["ppca"], f"{where}: ppca", _PPCA_KEYS_V1 if version == 1 else _PPCA_KEYS)
-    mean = _array(p["mean"], f"{where}: ppca.mean", 1)
-    modes = _modes(p["modes"], mean.size, f"{where}: ppca.modes")
-    eigenvalues = _array(p["eigenvalues"], f"{where}: ppca.eigenvalues", 1)
+    p = d.ppca
+    mean = _array(p.mean, f"{where}: ppca.mean", 1)
+    modes = _modes(p.modes, mean.size, f"{where}: ppca.modes")
+    eigenvalues = _array(p.eigenvalues, f"{where}: ppca.eigenvalues", 1)
     if eigenvalues.size < modes.shape[1] or np.any(eigenvalues < 0) or np.any(np.diff(eigenvalues) > 0):
         raise SpecError(f"{where}: ppca.eigenvalues: expected at least {modes.shape[1]} values >= 0, in "
                         "descending order")
-    n_samples = _integer(p["n_samples"], f"{where}: ppca.n_samples", 1)
-    noise = _noise_v1(p, mean.size, where) if version == 1 else _noise(d["noise"], mean.size, knots, dof, where)
-    record = None if version == 1 or d["fit"] is None else _record(d["fit"], mean.size, where)
+    if isinstance(d, _ModelV1):
+        noise, record = _noise_v1(d.ppca, mean.size, where), None
+    else:
+        noise = _noise(d.noise, mean.size, knots, d.dof, where)
+        record = None if d.fit is None else _record(d.fit, mean.size, where)
     try:
-        return TrajectoryModel.from_ppca(PPCAModel(mean, modes, noise, eigenvalues, n_samples), knots, dof,
-                                         d["method"], durations, record)
+        return TrajectoryModel.from_ppca(PPCAModel(mean, modes, noise, eigenvalues, p.n_samples), knots, d.dof,
+                                         d.method, durations, record)
     except SpecError as error:
         raise SpecError(f"{where}: {error}") from None
 
 
-def _noise_v1(p: dict, dimension: int, where: str) -> Noise:
-    variance = float(_array(p["noise_variance"], f"{where}: ppca.noise_variance", 0))
+def _noise_v1(p: _PpcaV1, dimension: int, where: str) -> Noise:
+    variance = float(_array(p.noise_variance, f"{where}: ppca.noise_variance", 0))
     if variance <= 0:
         raise SpecError(f"{where}: ppca.noise_variance = {variance} must be > 0")
     return Noise.isotropic(variance, dimension)
 
 
-def _noise(value: Any, dimension: int, knots: np.ndarray, dof: int, where: str) -> Noise:
-    n = _fields(value, f"{where}: noise", _NOISE_KEYS)
-    variance = _array(n["variance"], f"{where}: noise.variance", 1)
+def _noise(n: _Noise, dimension: int, knots: np.ndarray, dof: int, where: str) -> Noise:
+    variance = _array(n.variance, f"{where}: noise.variance", 1)
     if variance.size != dimension or np.any(variance <= 0):
         raise SpecError(f"{where}: noise.variance: expected {dimension} variances > 0 (one per entry of ppca.mean)")
-    length = float(_array(n["length"], f"{where}: noise.length", 0))
-    white = float(_array(n["white"], f"{where}: noise.white", 0))
+    length = float(_array(n.length, f"{where}: noise.length", 0))
+    white = float(_array(n.white, f"{where}: noise.white", 0))
     if length < 0 or not 0 < white <= 1:
         raise SpecError(f"{where}: noise: length = {length} must be >= 0 and white = {white} in (0, 1]")
     if knots.size * dof != dimension:
@@ -151,23 +209,14 @@ def _noise(value: Any, dimension: int, knots: np.ndarray, dof: int, where: str) 
     return Noise(variance, length, white, knots, dof)
 
 
-def _record(value: Any, dimension: int, where: str) -> FitRecord:
-    f = _fields(value, f"{where}: fit", _FIT_KEYS)
-    if f["kind"] not in KINDS:
-        raise SpecError(f"{where}: fit.kind = {f['kind']!r}; valid: {', '.join(KINDS)}")
-    n_modes = f["n_modes"]
-    if not (n_modes is None or n_modes == "auto" or (isinstance(n_modes, int) and not isinstance(n_modes, bool)
-                                                      and n_modes >= 0)):
-        raise SpecError(f"{where}: fit.n_modes = {n_modes!r}: expected \"auto\", null or an integer >= 0")
-    explained = float(_array(f["explained"], f"{where}: fit.explained", 0))
+def _record(f: _Fit, dimension: int, where: str) -> FitRecord:
+    explained = float(_array(f.explained, f"{where}: fit.explained", 0))
     if not 0 < explained <= 1:
         raise SpecError(f"{where}: fit.explained = {explained} must be in (0, 1]")
-    if not isinstance(f["path_length"], bool):
-        raise SpecError(f"{where}: fit.path_length must be true or false")
-    vectors = _array(f["demonstrations"], f"{where}: fit.demonstrations", 2)
+    vectors = _array(f.demonstrations, f"{where}: fit.demonstrations", 2)
     if vectors.shape[1] != dimension or vectors.shape[0] < 2:
         raise SpecError(f"{where}: fit.demonstrations: expected 2 or more rows of {dimension} numbers")
-    return FitRecord(vectors, f["kind"], n_modes, explained, f["path_length"])
+    return FitRecord(vectors, f.kind, f.n_modes, explained, f.path_length)
 
 
 # --- demonstration files ------------------------------------------------------------------------
@@ -182,16 +231,16 @@ def dumps_demonstration(time, positions, model: str) -> str:
 
 def loads_demonstration(text: str, where: str = "the demonstration") -> tuple[str, Demonstration]:
     """(the model file it names, the demonstration) from a demonstration file's text."""
-    d = _fields(_json(text, where), where, _DEMONSTRATION_KEYS)
-    if d["format"] != DEMONSTRATION_FORMAT or d["version"] != 1:
-        raise SpecError(f"{where}: format {d['format']!r} version {d['version']!r}; expected "
+    d = convert(_json(text, where), _DemonstrationFile, where, sep=": ")
+    if d.format != DEMONSTRATION_FORMAT or d.version != 1:
+        raise SpecError(f"{where}: format {d.format!r} version {d.version!r}; expected "
                         f"{DEMONSTRATION_FORMAT!r} version 1")
-    if not isinstance(d["model"], str) or not d["model"].endswith(SUFFIX):
-        raise SpecError(f"{where}: model = {d['model']!r}: expected the name of a model file (ending in {SUFFIX})")
-    time = _array(d["time"], f"{where}: time", 1)
-    positions = _array(d["positions"], f"{where}: positions", 2)
+    if not d.model.endswith(SUFFIX):
+        raise SpecError(f"{where}: model = {d.model!r}: expected the name of a model file (ending in {SUFFIX})")
+    time = _array(d.time, f"{where}: time", 1)
+    positions = _array(d.positions, f"{where}: positions", 2)
     try:
-        return d["model"], demonstration(time, positions)
+        return d.model, demonstration(time, positions)
     except SpecError as error:
         raise SpecError(f"{where}: {error}") from None
 
@@ -218,10 +267,8 @@ def refit_uploaded(texts: Mapping[str, str]) -> dict[str, str]:
     return refitted
 
 
-def _modes(value: Any, rows: int, where: str) -> np.ndarray:
+def _modes(value: list[list[float]], rows: int, where: str) -> np.ndarray:
     """H (rows x q): a list of rows; an empty list is a model without modes."""
-    if not isinstance(value, list):
-        raise SpecError(f"{where}: expected a list of rows (an empty list for no modes)")
     modes = _array(value, where, 2) if value else np.zeros((rows, 0))
     if modes.shape[0] != rows:
         raise SpecError(f"{where}: {modes.shape[0]} rows; ppca.mean has {rows} entries")
@@ -230,23 +277,6 @@ def _modes(value: Any, rows: int, where: str) -> np.ndarray:
 
 def _refuse(message: str) -> Any:
     raise SpecError(message)
-
-
-def _fields(value: Any, where: str, keys: tuple[str, ...]) -> dict[str, Any]:
-    if not isinstance(value, dict):
-        raise SpecError(f"{where}: expected a JSON object")
-    missing = [k for k in keys if k not in value]
-    unknown = sorted(set(value) - set(keys))
-    if missing or unknown:
-        problem = f"missing field {missing[0]!r}" if missing else f"unknown field {unknown[0]!r}"
-        raise SpecError(f"{where}: {problem}; the fields are {', '.join(keys)}")
-    return value
-
-
-def _integer(value: Any, where: str, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise SpecError(f"{where} = {value!r}: expected an integer >= {low}")
-    return value
 
 
 def _array(value: Any, where: str, ndim: int) -> np.ndarray:
