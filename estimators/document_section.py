@@ -18,15 +18,37 @@ from __future__ import annotations
 from typing import Any, Callable
 
 from etasl.context import Context
-from etasl.document import DocumentSection, check_fields, check_list
+from etasl.document import DocumentSection, Shape
+from etasl.errors import SerializationError
 from etasl.expr import Double, Expr, Frame, Rotation
+from etasl.schema import convert
 
 from .errors import EstimatorSpecError
 from .spec import Estimator, EstimatorSpec, Meas, Measurement, estimators_of
 
-ESTIMATOR_KEYS = ("name", "uncertaintyVar", "uncertaintyFeatureVar", "measurements", "initialValue",
-                  "initialCov", "initialFeatureValue", "processEquations", "processCov")
-MEAS_KEYS = ("name", "typeName", "model", "cov")
+
+
+class _Meas(Shape):
+    """A Meas{}: the values are judged by Meas(...), the model's references by the document."""
+
+    name: Any
+    typeName: Any
+    model: dict[str, Any] | list[Any]  # one reference, or a list of Double references
+    cov: Any
+
+
+class _Estimator(Shape):
+    """An Estimator{}: the values are judged by Estimator(...), its own checks."""
+
+    name: Any
+    uncertaintyVar: Any
+    uncertaintyFeatureVar: Any
+    measurements: list[_Meas]
+    initialValue: Any
+    initialCov: Any
+    initialFeatureValue: Any
+    processEquations: list[Any]  # references
+    processCov: Any
 
 
 def expressions(ctx: Context) -> list[Expr]:
@@ -59,27 +81,25 @@ def _measurement(m: Measurement, ref: Callable[[Expr], dict]) -> dict[str, Any]:
 
 
 def read(data: Any, ctx: Context, expr: Callable[..., Expr], path: str) -> None:
-    for k, item in enumerate(check_list(data, path)):
+    for k, e in enumerate(convert(data, list[_Estimator], path, SerializationError)):
         where = f"{path}[{k}]"
-        e = check_fields(item, where, ESTIMATOR_KEYS)
-        measurements = [_read_measurement(m, expr, f"{where}.measurements[{j}]")
-                        for j, m in enumerate(check_list(e["measurements"], f"{where}.measurements"))]
-        process = [expr(f, f"{where}.processEquations[{j}]", Double)
-                   for j, f in enumerate(check_list(e["processEquations"], f"{where}.processEquations"))]
+        measurements = [_read_measurement(m, expr, f"{where}.measurements[{j}]") for j, m in enumerate(e.measurements)]
+        process = [expr(f, f"{where}.processEquations[{j}]", Double) for j, f in enumerate(e.processEquations)]
         try:  # the Estimator's own checks judge names, numbers and shapes
-            Estimator(context=ctx, measurements=measurements, processEquations=process,
-                      **{key: e[key] for key in ESTIMATOR_KEYS if key not in ("measurements", "processEquations")})
+            Estimator(context=ctx, name=e.name, uncertaintyVar=e.uncertaintyVar,
+                      uncertaintyFeatureVar=e.uncertaintyFeatureVar, measurements=measurements,
+                      initialValue=e.initialValue, initialCov=e.initialCov, initialFeatureValue=e.initialFeatureValue,
+                      processEquations=process, processCov=e.processCov)
         except EstimatorSpecError as error:
             raise EstimatorSpecError(f"{where}: {error}") from None
 
 
-def _read_measurement(item: Any, expr: Callable[..., Expr], where: str) -> Measurement:
-    m = check_fields(item, where, MEAS_KEYS)
-    model = m["model"]
+def _read_measurement(m: _Meas, expr: Callable[..., Expr], where: str) -> Measurement:
+    model = m.model
     components = (_single_model(expr(model, f"{where}.model"), f"{where}.model") if isinstance(model, dict) else
-                  [expr(c, f"{where}.model[{j}]", Double) for j, c in enumerate(check_list(model, f"{where}.model"))])
+                  [expr(c, f"{where}.model[{j}]", Double) for j, c in enumerate(model)])
     try:
-        return Meas(name=m["name"], typeName=m["typeName"], model=components, cov=m["cov"])
+        return Meas(name=m.name, typeName=m.typeName, model=components, cov=m.cov)
     except EstimatorSpecError as error:
         raise EstimatorSpecError(f"{where}: {error}") from None
 

@@ -41,7 +41,9 @@ The document is canonical: it depends only on the context's content and declarat
 same spec written in Lua or in Python, or built twice in one process, gives the same text.
 Auxiliary nodes are numbered by their first appearance, not by the process-wide counter.
 
-Loading only reads data: the JSON parser builds lists, dicts, strings and numbers; node types map
+Loading only reads data: the JSON parser builds lists, dicts, strings and numbers, checked against
+the document's shape (``_Document``, msgspec Structs, etasl.schema: every field, its type, no unknown
+field); node types map
 to CasADi operation codes through a fixed table. Nothing in a document is ever evaluated, imported
 or called, so there is no code to execute. A document that is malformed, uses an unknown node
 type, refers forward or out of range, or is too large is refused with a ``SerializationError``
@@ -62,6 +64,7 @@ from importlib import metadata
 from typing import Any, Callable, Iterator, TypeVar, overload
 
 import casadi as ca
+import msgspec
 import numpy as np
 
 from . import checks
@@ -72,6 +75,7 @@ from .controllers import CONTROLLERS, Controller
 from .errors import SerializationError, SpecError
 from .expr.types import EXPRESSION_TYPES, Aux, Double, Expr
 from .groups import ROOT, Groups
+from .schema import convert
 
 FORMAT = "etasl-spec"
 VERSION = 1
@@ -99,10 +103,6 @@ _NODE_OF_OP: dict[int, str] = {op: name for table in (UNARY_NODES, BINARY_NODES)
 # Auxiliary kinds: the names a document uses, and the spellings an Aux may carry.
 AUX_KINDS = ("constant", "initial")
 
-_TOP_LEVEL = ("format", "version", "graph", "variables", "inputs", "groups", "start_times",
-              "start_time_values", "auxiliaries", "constraints", "constraint_names", "boxes", "monitors",
-              "outputs", "defaults", "counters")
-_OPTIONAL = ("extensions", "joint_limits")  # written only when there is something in them
 _FINITE_CONSTANTS = ("a spec document's expressions hold finite numbers only (a 'no bound' ±1e20 belongs in a "
                      "target or bound field, not in an expression)")
 
@@ -517,30 +517,128 @@ def _parse_json(text: Any, max_bytes: int) -> Any:
         raise SerializationError(f"the document is not valid JSON: {err}") from None
 
 
-def check_fields(value: Any, path: str, keys: tuple[str, ...]) -> dict[str, Any]:
-    """``value`` as an object with exactly the given keys."""
-    if not isinstance(value, dict):
-        raise SerializationError(f"{path or 'the document'}: expected an object, got {_json_type(value)}")
-    prefix = f"{path}." if path else ""
-    missing = [k for k in keys if k not in value]
-    if missing:
-        raise SerializationError(f"{prefix}{missing[0]}: missing field")
-    unknown = sorted(k for k in value if k not in keys)
-    if unknown:
-        raise SerializationError(f"{prefix}{unknown[0]}: unknown field; the fields are {', '.join(keys)}")
-    return value
+Number = Any  # a number, or "inf", "-inf", "nan": read by _decode_number, which says what it allows
 
 
-def check_list(value: Any, path: str) -> list:
-    if not isinstance(value, list):
-        raise SerializationError(f"{path}: expected an array, got {_json_type(value)}")
-    return value
+class Shape(msgspec.Struct, forbid_unknown_fields=True):
+    """An object of a spec document: these fields, each required, none other (see etasl.schema)."""
 
 
-def _string(value: Any, path: str) -> str:
-    if not isinstance(value, str):
-        raise SerializationError(f"{path}: expected a string, got {_json_type(value)}")
-    return value
+class Reference(Shape):
+    """An expression: its type and one graph node per element, column-major."""
+
+    type: str
+    nodes: list[int]
+
+
+class _GraphShape(Shape):
+    symbols: list[Any]  # each checked by _DocumentReader._symbol
+    nodes: list[Any]  # each checked by _Graph._replay
+
+
+class _Defaults(Shape):
+    K: Number
+    weight: Number
+    priority: int
+    name: str
+    name_counter: int
+
+
+class _Groups(Shape):
+    known: list[str]
+    active: list[str]
+
+
+class _Variable(Shape):
+    name: str
+    vartype: str
+    initial: Number
+    weight: Reference
+
+
+class _Input(Shape):
+    name: str
+    type: str
+    default: list[Number]
+
+
+class _JointLimit(Shape):
+    name: str
+    lower: Number
+    upper: Number
+    velocity: Number
+    K: Number
+
+
+class _Auxiliary(Shape):
+    kind: str
+    definition: Reference
+
+
+class _Controller(Shape):
+    kind: str
+    params: dict[str, Reference]  # the controller kind's parameters (CONTROLLERS[kind].defaults)
+
+
+class _Row(Shape):
+    name: str
+    group: str
+    source: str
+    priority: Any  # the builder's check_priority judges it
+    model: Reference
+    meas: Reference
+    weight: Reference
+    target_lower: Number
+    target_upper: Number
+    controller_lower: _Controller
+    controller_upper: _Controller
+
+
+class _Box(Shape):
+    name: str
+    group: str
+    variable: str
+    lower: Number
+    upper: Number
+    tags: str
+
+
+class _Monitor(Shape):
+    name: str
+    group: str
+    expr: Reference
+    lower: Number
+    upper: Number
+    actionname: str
+    argument: str
+
+
+class _Output(Shape):
+    name: str
+    expr: Reference
+
+
+class _Document(Shape):
+    """The whole document (``format`` and ``version`` are checked first, by _check_format)."""
+
+    format: str
+    version: int
+    graph: _GraphShape
+    variables: list[_Variable]
+    inputs: list[_Input]
+    groups: _Groups
+    start_times: list[str]
+    start_time_values: list[tuple[str, Number]]
+    auxiliaries: list[_Auxiliary]
+    constraints: list[_Row]
+    constraint_names: list[str]
+    boxes: list[_Box]
+    monitors: list[_Monitor]
+    outputs: list[_Output]
+    defaults: _Defaults
+    counters: dict[str, int]
+    extensions: dict[str, Any] = {}  # written only when there is something in them
+    joint_limits: list[_JointLimit] = []
 
 
 def _integer(value: Any, path: str) -> int:
@@ -569,8 +667,8 @@ def _checked(path: str, check: Callable[..., _T], *args: Any) -> _T:
         raise SerializationError(f"{path}: {err}") from None
 
 
-def _items(value: Any, path: str) -> Iterator[tuple[str, Any]]:
-    for index, item in enumerate(check_list(value, path)):
+def _items(value: list[_T], path: str) -> Iterator[tuple[str, _T]]:
+    for index, item in enumerate(value):
         yield f"{path}[{index}]", item
 
 
@@ -595,8 +693,7 @@ def _check_format(doc: Any) -> dict[str, Any]:
 class _Graph:
     """The replayed node list: one CasADi SX per node, and the auxiliaries each node uses directly."""
 
-    def __init__(self, nodes: Any, symbols: list[ca.SX], symbol_aux: list[int | None], max_nodes: int):
-        nodes = check_list(nodes, "graph.nodes")
+    def __init__(self, nodes: list[Any], symbols: list[ca.SX], symbol_aux: list[int | None], max_nodes: int):
         if len(nodes) > max_nodes:
             raise SerializationError(f"graph.nodes: {len(nodes)} nodes, the limit is {max_nodes}")
         self.values: list[ca.SX] = []
@@ -669,10 +766,7 @@ class _DocumentReader:
     """Checks a document field by field while building the Context it describes."""
 
     def __init__(self, doc: Any, max_nodes: int):
-        doc = _check_format(doc)
-        self.extensions = doc.get("extensions", {})
-        self.extensions_free = {k: doc[k] for k in _OPTIONAL if k in doc}
-        self.doc = check_fields({k: v for k, v in doc.items() if k not in _OPTIONAL}, "", _TOP_LEVEL)
+        self.doc = convert(_check_format(doc), _Document, "", SerializationError)
         self.max_nodes = max_nodes
         self.ctx = Context()
         self.graph: _Graph | None = None
@@ -683,40 +777,37 @@ class _DocumentReader:
 
     def context(self) -> Context:
         doc = self.doc
-        self._defaults(doc["defaults"])
-        self._groups(doc["groups"])
-        weights = self._variables(doc["variables"])
-        self._inputs(doc["inputs"])
-        self._joint_limits(self.extensions_free.get("joint_limits", []))
-        self._start_times(doc["start_times"], doc["start_time_values"])
-        definitions = self._aux_placeholders(doc["auxiliaries"])
-        self._graph(check_fields(doc["graph"], "graph", ("symbols", "nodes")))
+        self._defaults(doc.defaults)
+        self._groups(doc.groups)
+        weights = self._variables(doc.variables)
+        self._inputs(doc.inputs)
+        self._joint_limits(doc.joint_limits)
+        self._start_times(doc.start_times, doc.start_time_values)
+        definitions = self._aux_placeholders(doc.auxiliaries)
+        self._graph(doc.graph)
         self._finish_auxiliaries(definitions)
         self._set_weights(weights)
-        self._rows(doc["constraints"])
-        self._constraint_names(doc["constraint_names"])
-        self._boxes(doc["boxes"])
-        self._monitors(doc["monitors"])
-        self._outputs(doc["outputs"])
-        self._counters(doc["counters"])
-        self._extensions(self.extensions)
+        self._rows(doc.constraints)
+        self._constraint_names(doc.constraint_names)
+        self._boxes(doc.boxes)
+        self._monitors(doc.monitors)
+        self._outputs(doc.outputs)
+        self.ctx._counters = dict(doc.counters)
+        self._extensions(doc.extensions)
         return self.ctx
 
     # --- declarations ----------------------------------------------------------------------------
-    def _defaults(self, value: Any) -> None:
-        d = check_fields(value, "defaults", ("K", "weight", "priority", "name", "name_counter"))
+    def _defaults(self, d: _Defaults) -> None:
         ctx = self.ctx
-        ctx.defaultK = _decode_number(d["K"], "defaults.K")
-        ctx.defaultweight = _decode_number(d["weight"], "defaults.weight")
-        ctx.defaultpriority = _integer(d["priority"], "defaults.priority")
-        ctx.defaultname = _string(d["name"], "defaults.name")
-        ctx.defaultname_counter = _integer(d["name_counter"], "defaults.name_counter")
+        ctx.defaultK = _decode_number(d.K, "defaults.K")
+        ctx.defaultweight = _decode_number(d.weight, "defaults.weight")
+        ctx.defaultpriority = d.priority
+        ctx.defaultname = d.name
+        ctx.defaultname_counter = d.name_counter
 
-    def _groups(self, value: Any) -> None:
-        g = check_fields(value, "groups", ("known", "active"))
+    def _groups(self, g: _Groups) -> None:
         known: list[str] = []
-        for path, name in _items(g["known"], "groups.known"):
-            name = _string(name, path)
+        for path, name in _items(g.known, "groups.known"):
             parent = name.rpartition(".")[0]
             if (not known and name != ROOT) or (known and parent not in known):
                 raise SerializationError(
@@ -728,28 +819,26 @@ class _DocumentReader:
         if not known:
             raise SerializationError(f"groups.known: must list {ROOT!r} first")
         active = set()
-        for path, name in _items(g["active"], "groups.active"):
-            if _string(name, path) not in known:
+        for path, name in _items(g.active, "groups.active"):
+            if name not in known:
                 raise SerializationError(f"{path}: {name!r} is not a known group")
             active.add(name)
         self.ctx.groups = Groups(known=known, stack=[ROOT], active=frozenset(active))
 
-    def _group(self, value: Any, path: str, where: str = "") -> str:
+    def _group(self, group: str, path: str, where: str = "") -> str:
         """A group of groups.known, by its full name; ``where`` names the item that is in it."""
-        group = _string(value, path)
         if group in self.ctx.groups.known:
             return group
         place = f"{path}: {where}" if where else path
         full = _checked(place, self.ctx.groups.resolve, group)  # the builder's message for an unknown group
         raise SerializationError(f"{place}: group {group!r} must be written in full, as {full!r}")
 
-    def _variables(self, value: Any) -> list[tuple[str, Any, str]]:
+    def _variables(self, value: list[_Variable]) -> list[tuple[str, Reference, str]]:
         """Declares the variables; their weights (graph references) are set once the graph is read."""
         weights = []
-        for index, (path, item) in enumerate(_items(value, "variables")):
-            v = check_fields(item, path, ("name", "vartype", "initial", "weight"))
-            name, vartype = _string(v["name"], f"{path}.name"), _string(v["vartype"], f"{path}.vartype")
-            initial = _decode_number(v["initial"], f"{path}.initial", "any")  # the builder checks it
+        for index, (path, v) in enumerate(_items(value, "variables")):
+            name, vartype = v.name, v.vartype
+            initial = _decode_number(v.initial, f"{path}.initial", "any")  # the builder checks it
             if vartype not in VARIABLE_TYPES:
                 raise SerializationError(
                     f"{path}.vartype: unknown vartype {vartype!r}; valid: {', '.join(VARIABLE_TYPES)}")
@@ -759,15 +848,14 @@ class _DocumentReader:
                 _checked(path, self.ctx.set_initial_scalar_values, {"time": initial})
             else:
                 _checked(path, self.ctx.variable, name, vartype, initial)
-            weights.append((name, v["weight"], f"{path}.weight"))
+            weights.append((name, v.weight, f"{path}.weight"))
         if not weights:
             raise SerializationError("variables: must list 'time' first")
         return weights
 
-    def _inputs(self, value: Any) -> None:
-        for path, item in _items(value, "inputs"):
-            c = check_fields(item, path, ("name", "type", "default"))
-            name, kind = _string(c["name"], f"{path}.name"), _string(c["type"], f"{path}.type")
+    def _inputs(self, value: list[_Input]) -> None:
+        for path, c in _items(value, "inputs"):
+            name, kind = c.name, c.type
             if kind not in INPUT_TYPES:
                 raise SerializationError(f"{path}.type: unknown input type {kind!r}; valid: {', '.join(INPUT_TYPES)}")
             _unique(name, set(self.ctx.inputs), path, "input channel")
@@ -776,55 +864,51 @@ class _DocumentReader:
             except SpecError as err:
                 raise SerializationError(f"{path}: {err}") from None
             channel = self.ctx.inputs[name]
-            default = [_decode_number(x, p) for p, x in _items(c["default"], f"{path}.default")]
+            default = [_decode_number(x, p) for p, x in _items(c.default, f"{path}.default")]
             if len(default) != channel.default.size:
                 raise SerializationError(
                     f"{path}.default: a {kind} needs {channel.default.size} numbers, got {len(default)}")
             self.ctx.inputs[name] = dataclasses.replace(channel, default=np.array(default, dtype=float))
 
-    def _start_times(self, groups: Any, values: Any) -> None:
+    def _start_times(self, groups: list[str], values: list[tuple[str, Number]]) -> None:
         for path, group in _items(groups, "start_times"):
             group = self._group(group, path)
             if group in self.ctx.start_times:
                 raise SerializationError(f"{path}: the start time of {group!r} appears twice")
             self.ctx.get_start_time(group)
         for path, pair in _items(values, "start_time_values"):
-            if not isinstance(pair, list) or len(pair) != 2:
-                raise SerializationError(f"{path}: expected [group, value], got {_json_type(pair)}")
             self._group(pair[0], f"{path}[0]")
             _decode_number(pair[1], f"{path}[1]")  # checked, not used: a run starts its groups at time 0
 
-    def _joint_limits(self, value: Any) -> None:
+    def _joint_limits(self, value: list[_JointLimit]) -> None:
         """The robot's joint limits, through the builder's checks."""
-        for path, item in _items(value, "joint_limits"):
-            j = check_fields(item, path, ("name", "lower", "upper", "velocity", "K"))
-            numbers = {k: _decode_number(j[k], f"{path}.{k}", "any") for k in ("lower", "upper", "velocity", "K")}
+        for path, j in _items(value, "joint_limits"):
+            numbers = {k: _decode_number(getattr(j, k), f"{path}.{k}", "any") for k in ("lower", "upper", "velocity", "K")}
             try:
-                self.ctx.joint_limit(_string(j["name"], f"{path}.name"), **numbers)
+                self.ctx.joint_limit(j.name, **numbers)
             except SerializationError:
                 raise
             except SpecError as err:
                 raise SerializationError(f"{path}: {err}") from None
 
-    def _aux_placeholders(self, value: Any) -> list[tuple[Any, str]]:
+    def _aux_placeholders(self, value: list[_Auxiliary]) -> list[tuple[Reference, str]]:
         """Creates the auxiliary symbols (definitions follow once the graph is read)."""
         definitions = []
-        for path, item in _items(value, "auxiliaries"):
-            a = check_fields(item, path, ("kind", "definition"))
-            kind = _string(a["kind"], f"{path}.kind")
+        for path, a in _items(value, "auxiliaries"):
+            kind = a.kind
             if kind not in AUX_KINDS:
                 raise SerializationError(f"{path}.kind: unknown kind {kind!r}; valid: {', '.join(AUX_KINDS)}")
-            cls, _ = self._reference_shape(a["definition"], f"{path}.definition")
+            cls, _ = self._reference_shape(a.definition, f"{path}.definition")
             self.placeholders.append(Aux.create(kind, cls(ca.SX.zeros(*cls.SHAPE))))
-            definitions.append((a["definition"], f"{path}.definition"))
+            definitions.append((a.definition, f"{path}.definition"))
         return definitions
 
     # --- the graph -------------------------------------------------------------------------------
-    def _graph(self, graph: dict[str, Any]) -> None:
+    def _graph(self, graph: _GraphShape) -> None:
         symbols: list[ca.SX] = []
         symbol_aux: list[int | None] = []
         seen: dict[tuple, int] = {}
-        for index, (path, item) in enumerate(_items(graph["symbols"], "graph.symbols")):
+        for index, (path, item) in enumerate(_items(graph.symbols, "graph.symbols")):
             symbol, aux = self._symbol(item, path)
             key = tuple(item)
             if key in seen:
@@ -832,7 +916,7 @@ class _DocumentReader:
             seen[key] = index
             symbols.append(symbol)
             symbol_aux.append(aux)
-        self.graph = _Graph(graph["nodes"], symbols, symbol_aux, self.max_nodes)
+        self.graph = _Graph(graph.nodes, symbols, symbol_aux, self.max_nodes)
 
     def _symbol(self, item: Any, path: str) -> tuple[ca.SX, int | None]:
         """The SX of a symbol descriptor, and the auxiliary it belongs to (if any)."""
@@ -869,34 +953,33 @@ class _DocumentReader:
 
     # --- expressions -----------------------------------------------------------------------------
     @staticmethod
-    def _reference_shape(ref: Any, path: str) -> tuple[type[Expr], list]:
-        r = check_fields(ref, path, ("type", "nodes"))
-        name = r["type"]
-        if not isinstance(name, str) or name not in EXPRESSION_TYPES:
+    def _reference_shape(ref: Reference | Any, path: str) -> tuple[type[Expr], list[int]]:
+        """The type and nodes of a reference (a section outside the core passes it as plain JSON data)."""
+        r = ref if isinstance(ref, Reference) else convert(ref, Reference, path, SerializationError)
+        name, nodes = r.type, r.nodes
+        if name not in EXPRESSION_TYPES:
             raise SerializationError(f"{path}.type: unknown expression type {_json_type(name)}; valid: "
                                      f"{', '.join(EXPRESSION_TYPES)}")
         cls = EXPRESSION_TYPES[name]
-        nodes = check_list(r["nodes"], f"{path}.nodes")
         size = cls.SHAPE[0] * cls.SHAPE[1]
         if len(nodes) != size:
             raise SerializationError(f"{path}.nodes: a {name} has {size} elements, got {len(nodes)}")
         return cls, nodes
 
-    def _reference(self, ref: Any, path: str) -> tuple[type[Expr], ca.SX, frozenset[int]]:
+    def _reference(self, ref: Reference | Any, path: str) -> tuple[type[Expr], ca.SX, frozenset[int]]:
         """(type, graph, auxiliaries used directly) of a reference."""
         cls, nodes = self._reference_shape(ref, path)
         graph = self.graph
         if graph is None:
             raise SerializationError(f"{path}: an expression before the graph is read")
-        for position, node in enumerate(nodes):
-            node = _integer(node, f"{path}.nodes[{position}]")
+        for node in nodes:
             if not 0 <= node < graph.size:
                 raise SerializationError(f"{path}: node {node} out of range (the graph has {graph.size} nodes)")
         sx = ca.reshape(ca.vertcat(*(graph.values[i] for i in nodes)), *cls.SHAPE)
         uses = frozenset().union(*(graph.uses[i] for i in nodes))
         return cls, sx, uses
 
-    def _finish_auxiliaries(self, definitions: list[tuple[Any, str]]) -> None:
+    def _finish_auxiliaries(self, definitions: list[tuple[Reference, str]]) -> None:
         for index, (ref, path) in enumerate(definitions):
             cls, sx, uses = self._reference(ref, path)
             later = sorted(u for u in uses if u >= index)
@@ -915,64 +998,63 @@ class _DocumentReader:
         cls, sx, uses = self._reference(ref, path)
         if expected is not None and cls is not expected:
             raise SerializationError(f"{path}: expected a {expected.TYPE}, got a {cls.TYPE}")
-        key = (cls.TYPE, tuple(ref["nodes"]))
+        key = (cls.TYPE, tuple(self._reference_shape(ref, path)[1]))
         if key not in self._cache:
             closure = frozenset().union(*(self.closures[u] for u in uses))
             self._cache[key] = cls(sx, aux=tuple(self.auxiliaries[u] for u in sorted(closure)))
         return self._cache[key]
 
     # --- rows, monitors, boxes, outputs ----------------------------------------------------------
-    def _set_weights(self, weights: list[tuple[str, Any, str]]) -> None:
+    def _set_weights(self, weights: list[tuple[str, Reference, str]]) -> None:
         for name, ref, path in weights:
             variable = self.ctx.variables[name]
             weight = self.expr(ref, path, Double)
             _checked(path, cons.check_weight, _number_if_constant(weight), f"Variable '{name}'")
             self.ctx.variables[name] = dataclasses.replace(variable, weight=weight)
 
-    def _controller(self, value: Any, path: str, where: str) -> Controller:
-        c = check_fields(value, path, ("kind", "params"))
-        kind = _string(c["kind"], f"{path}.kind")
+    def _controller(self, c: _Controller, path: str, where: str) -> Controller:
+        kind = c.kind
         if kind not in CONTROLLERS:
             raise SerializationError(f"{path}.kind: unknown controller {kind!r}; valid: {', '.join(CONTROLLERS)}")
         names = tuple(CONTROLLERS[kind].defaults)
-        fields = check_fields(c["params"], f"{path}.params", names)
-        params = {k: self.expr(fields[k], f"{path}.params.{k}", Double) for k in names}
+        wrong = [(k, "missing") for k in names if k not in c.params] + [(k, "unknown") for k in c.params if k not in names]
+        if wrong:  # the parameters depend on the kind: no fixed shape
+            raise SerializationError(f"{path}.params: {wrong[0][1]} field {wrong[0][0]!r}; valid fields of a {kind} "
+                                     f"controller: {', '.join(names)}")
+        params = {k: self.expr(c.params[k], f"{path}.params.{k}", Double) for k in names}
         _checked(path, CONTROLLERS[kind].parameters, {k: _number_if_constant(e) for k, e in params.items()}, where)
         return Controller(kind, params)
 
-    def _rows(self, value: Any) -> None:
-        keys = ("name", "group", "source", "priority", "model", "meas", "weight", "target_lower", "target_upper",
-                "controller_lower", "controller_upper")
+    def _rows(self, value: list[_Row]) -> None:
         taken: set[str] = set()
-        for path, item in _items(value, "constraints"):
-            r = check_fields(item, path, keys)
-            source = _string(r["source"], f"{path}.source")
+        for path, r in _items(value, "constraints"):
+            source = r.source
             _checked(f"{path}.source", cons.check_constraint_name, source)
             where = f"Constraint '{source}'"  # a row is checked as the Constraint{} it comes from
-            name, group = _string(r["name"], f"{path}.name"), self._group(r["group"], f"{path}.group", where)
-            bounds = [_checked(f"{path}.{k}", cons.target_value, _decode_number(r[k], f"{path}.{k}", "any"), k, where)
-                      for k in ("target_lower", "target_upper")]
+            name, group = r.name, self._group(r.group, f"{path}.group", where)
+            bounds = [_checked(f"{path}.{k}", cons.target_value, _decode_number(getattr(r, k), f"{path}.{k}", "any"),
+                               k, where) for k in ("target_lower", "target_upper")]
             _checked(path, cons.check_row_bounds, *bounds, where)
-            weight = self.expr(r["weight"], f"{path}.weight", Double)
+            weight = self.expr(r.weight, f"{path}.weight", Double)
             _checked(f"{path}.weight", cons.check_weight, _number_if_constant(weight), where)
             row = ScalarConstraint(
-                name=name, group=group, model=self.expr(r["model"], f"{path}.model", Double),
-                meas=self.expr(r["meas"], f"{path}.meas", Double), target_lower=bounds[0], target_upper=bounds[1],
-                controller_lower=self._controller(r["controller_lower"], f"{path}.controller_lower", where),
-                controller_upper=self._controller(r["controller_upper"], f"{path}.controller_upper", where),
-                priority=_checked(f"{path}.priority", cons.check_priority, r["priority"], where), weight=weight,
+                name=name, group=group, model=self.expr(r.model, f"{path}.model", Double),
+                meas=self.expr(r.meas, f"{path}.meas", Double), target_lower=bounds[0], target_upper=bounds[1],
+                controller_lower=self._controller(r.controller_lower, f"{path}.controller_lower", where),
+                controller_upper=self._controller(r.controller_upper, f"{path}.controller_upper", where),
+                priority=_checked(f"{path}.priority", cons.check_priority, r.priority, where), weight=weight,
                 source=source)
             _checked(path, cons.check_row_names, [row], taken, where)
             taken.add(row.full_name)
             self.ctx.rows.append(row)
 
-    def _constraint_names(self, value: Any) -> None:
+    def _constraint_names(self, value: list[str]) -> None:
         """The Constraint{} names; each is the constraint of rows, and every row's constraint is listed."""
         owners: dict[str, ScalarConstraint] = {}
         for row in self.ctx.rows:
             owners.setdefault(f"{row.group}.{row.source}", row)
         for path, name in _items(value, "constraint_names"):
-            row = owners.get(_string(name, path))
+            row = owners.get(name)
             if row is None:
                 raise SerializationError(f"{path}: {name!r} is the constraint of no row in constraints")
             _checked(path, cons.check_new_constraint, row.source, row.group, self.ctx.constraint_names)
@@ -982,48 +1064,41 @@ class _DocumentReader:
                 raise SerializationError(f"constraints[{index}]: Constraint '{row.source}' (group {row.group}) is "
                                          "not listed in constraint_names")
 
-    def _boxes(self, value: Any) -> None:
-        for path, item in _items(value, "boxes"):
-            b = check_fields(item, path, ("name", "group", "variable", "lower", "upper", "tags"))
-            variable = _string(b["variable"], f"{path}.variable")
+    def _boxes(self, value: list[_Box]) -> None:
+        for path, b in _items(value, "boxes"):
+            variable = b.variable
             where = f"BoxConstraint on '{variable}'"
             _checked(f"{path}.variable", checks.check_known_variable, variable, self.ctx.variables, where)
             lower, upper = self._bounds(b, path, where)
             self.ctx.boxes.append(BoxConstraint(
-                _string(b["name"], f"{path}.name"), self._group(b["group"], f"{path}.group", where), variable,
-                lower, upper, _string(b["tags"], f"{path}.tags")))
+                b.name, self._group(b.group, f"{path}.group", where), variable, lower, upper, b.tags))
 
     @staticmethod
-    def _bounds(item: dict[str, Any], path: str, where: str) -> tuple[float, float]:
+    def _bounds(item: _Box | _Monitor, path: str, where: str) -> tuple[float, float]:
         """The lower and upper fields of a box constraint or monitor, checked as the builder checks them."""
-        lower, upper = (_checked(f"{path}.{k}", checks.bound, _decode_number(item[k], f"{path}.{k}", "any"), k, where)
-                        for k in ("lower", "upper"))
+        lower, upper = (_checked(f"{path}.{k}", checks.bound, _decode_number(getattr(item, k), f"{path}.{k}", "any"), k,
+                                 where) for k in ("lower", "upper"))
         _checked(path, checks.check_order, lower, upper, where)
         return lower, upper
 
-    def _monitors(self, value: Any) -> None:
-        for path, item in _items(value, "monitors"):
-            m = check_fields(item, path, ("name", "group", "expr", "lower", "upper", "actionname", "argument"))
-            name = _string(m["name"], f"{path}.name")
+    def _monitors(self, value: list[_Monitor]) -> None:
+        for path, m in _items(value, "monitors"):
+            name = m.name
             where = f"Monitor '{name}'"
-            group = self._group(m["group"], f"{path}.group", where)
+            group = self._group(m.group, f"{path}.group", where)
             lower, upper = self._bounds(m, path, where)
-            actionname = _string(m["actionname"], f"{path}.actionname")
+            actionname = m.actionname
             _checked(f"{path}.actionname", checks.check_actionname, actionname, where)
             _checked(path, checks.check_new_monitor, self.ctx.monitors, name, group, where)
-            self.ctx.monitors.append(Monitor(name, group, self.expr(m["expr"], f"{path}.expr", Double), lower, upper,
-                                             actionname, _string(m["argument"], f"{path}.argument")))
+            self.ctx.monitors.append(Monitor(name, group, self.expr(m.expr, f"{path}.expr", Double), lower, upper,
+                                             actionname, m.argument))
 
-    def _outputs(self, value: Any) -> None:
-        for path, item in _items(value, "outputs"):
-            o = check_fields(item, path, ("name", "expr"))
-            name = _string(o["name"], f"{path}.name")
-            _unique(name, set(self.ctx.outputs), path, "output")  # a document is canonical: each name once
-            _checked(path, self.ctx.set_output_expression, name, self.expr(o["expr"], f"{path}.expr"))
+    def _outputs(self, value: list[_Output]) -> None:
+        for path, o in _items(value, "outputs"):
+            _unique(o.name, set(self.ctx.outputs), path, "output")  # a document is canonical: each name once
+            _checked(path, self.ctx.set_output_expression, o.name, self.expr(o.expr, f"{path}.expr"))
 
-    def _extensions(self, value: Any) -> None:
-        if not isinstance(value, dict):
-            raise SerializationError(f"extensions: expected an object, got {_json_type(value)}")
+    def _extensions(self, value: dict[str, Any]) -> None:
         sections = document_sections()
         for name, data in value.items():
             if name not in sections:
@@ -1034,8 +1109,3 @@ class _DocumentReader:
                 raise
             except SpecError as err:
                 raise SerializationError(str(err)) from None
-
-    def _counters(self, value: Any) -> None:
-        if not isinstance(value, dict):
-            raise SerializationError(f"counters: expected an object, got {_json_type(value)}")
-        self.ctx._counters = {k: _integer(v, f"counters.{k}") for k, v in value.items()}

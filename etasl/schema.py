@@ -12,7 +12,8 @@ is wrong, the same way for every file::
     variables[1]: missing field 'vartype'; valid fields: name, vartype, initial, weight
 
 A ``__post_init__`` of a Struct that raises ``ValueError("...")`` adds a check of its own; its
-message follows the place. msgspec was chosen over pydantic by its import and load time
+message follows the place, and a message that starts with a field's name (``"skill = 'Home': ..."``)
+is placed at that field. msgspec was chosen over pydantic by its import and load time
 (benchmarks/schema_load.py).
 """
 
@@ -20,11 +21,11 @@ from __future__ import annotations
 
 import difflib
 import re
+import types
 import typing
 from typing import Any, TypeVar
 
 import msgspec
-from msgspec import inspect as mi
 
 from .errors import SpecError
 
@@ -49,30 +50,34 @@ def message(text: str, data: Any, shape: Any, where: str = "", sep: str = ".") -
     """A msgspec validation message in the project's words (see the module's docstring)."""
     match = _AT.match(text)
     assert match is not None
-    problem, path = match["text"], (match["path"] or "")
-    segments = [name or index for name, index in _SEGMENT.findall(path)]
-    place = _place(where, sep, path.lstrip("."))
-    value, kind = _value(data, segments), _type_at(mi.type_info(shape), segments)
+    problem = match["text"]
+    value, hint, path = _walk(data, shape, [name or index for name, index in _SEGMENT.findall(match["path"] or "")])
+    place = _place(where, sep, path)
     field = re.fullmatch(r"Object (missing required|contains unknown) field `(.*)`", problem)
     if field:
-        names = [f.name for f in getattr(kind, "fields", ())]
+        names = list(getattr(hint, "__struct_fields__", ()))
         missing = field[1] == "missing required"
         close = [] if missing else difflib.get_close_matches(field[2], names, n=1)
-        hint = f"did you mean {close[0]!r}? " if close else ""
-        return (f"{place}: {'missing' if missing else 'unknown'} field {field[2]!r}; {hint}valid fields: "
+        hint_text = f"did you mean {close[0]!r}? " if close else ""
+        return (f"{place}: {'missing' if missing else 'unknown'} field {field[2]!r}; {hint_text}valid fields: "
                 f"{', '.join(names)}")
-    shown = f"{place} = {_shown(value)}" if segments and value is not _ABSENT else place
-    if problem.startswith("Invalid enum value") and isinstance(kind, mi.LiteralType):
-        choices = _declared(_type_at(mi.type_info(shape), segments[:-1]), segments[-1:], kind.values)
-        return f"{shown}; valid: {', '.join(str(v) for v in choices)}"
+    shown = f"{place} = {_shown(value)}" if path and value is not _ABSENT else place
+    base, bounds = _annotated(hint)
+    if problem.startswith("Invalid enum value") and typing.get_origin(base) is typing.Literal:
+        return f"{shown}; valid: {', '.join(str(v) for v in typing.get_args(base))}"
     expected = re.fullmatch(r"Expected `([^`]*)`(.*?)(?:, got `[^`]*`)?", problem)
     if expected:
-        words = " or ".join(_WORDS.get(t.strip(), t.strip()) for t in expected[1].split("|"))
-        low, high = getattr(kind, "ge", None), getattr(kind, "le", None)
+        names = [t.strip() for t in expected[1].split("|")]
+        words = [_WORDS.get(t, t) for t in names if not (t == "int" and "float" in names)]  # a number covers both
+        words_text = words[0] if len(words) == 1 else f"{', '.join(words[:-1])} or {words[-1]}"
+        low, high = bounds.get("ge"), bounds.get("le")
         if expected[2].strip() and low is not None and high is not None:
             return f"{shown}: valid {low:g} .. {high:g}"
-        bound = _number_text(expected[2].strip())
-        return f"{shown}: expected {words}{' ' + bound if bound else ''}"
+        bound = re.sub(r"(\d+)\.0\b", r"\1", expected[2].strip())  # '>= 1.0' as '>= 1'
+        return f"{shown}: expected {words_text}{' ' + bound if bound else ''}"
+    first = re.match(r"[A-Za-z_]\w*", problem)
+    if first and first[0] in getattr(hint, "__struct_fields__", ()):  # a __post_init__ check that names its field
+        return _place(where, sep, f"{path}.{problem}")
     return f"{place}: {problem}"
 
 
@@ -87,8 +92,8 @@ def _place(where: str, sep: str, path: str) -> str:
     if not path:
         return where or "the document"
     if not where:
-        return path
-    return f"{where}{'' if path.startswith('[') else sep}{path}"
+        return path.lstrip(".")
+    return f"{where}{path}" if path.startswith("[") else f"{where}{sep}{path.lstrip('.')}"
 
 
 def _shown(value: Any) -> str:
@@ -96,55 +101,62 @@ def _shown(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _number_text(bound: str) -> str:
-    """'>= 1.0' as '>= 1' (msgspec writes float bounds of integers with .0)."""
-    return re.sub(r"(\d+)\.0\b", r"\1", bound)
-
-
-def _value(data: Any, segments: list[str]) -> Any:
+def _walk(data: Any, hint: Any, segments: list[str]) -> tuple[Any, Any, str]:
+    """The value and the declared type at msgspec's path, and the path as written in messages. A key
+    msgspec does not name (``[...]``) is the first key whose value does not fit."""
+    path = ""
     for segment in segments:
-        if segment == "...":
-            return _ABSENT
-        if isinstance(data, dict) and segment in data:
-            data = data[segment]
-        elif isinstance(data, list) and segment.isdigit() and int(segment) < len(data):
+        hint = _member(hint, data)
+        base, _ = _annotated(hint)
+        if isinstance(base, type) and issubclass(base, msgspec.Struct):
+            hint = typing.get_type_hints(base, include_extras=True).get(segment)
+            data = data.get(segment, _ABSENT) if isinstance(data, dict) else _ABSENT
+            path += f".{segment}"
+        elif typing.get_origin(base) is dict and isinstance(data, dict):
+            hint = typing.get_args(base)[1] if typing.get_args(base) else Any
+            key = next((k for k, v in data.items() if not _fits(v, hint)), None)
+            if key is None:
+                return _ABSENT, hint, path + "[...]"
+            data = data[key]
+            path += f".{key}" if key.isidentifier() else f"[{key!r}]"
+        elif segment.isdigit() and isinstance(data, list) and int(segment) < len(data):
+            args = typing.get_args(base)
+            hint = args[0] if args else Any
             data = data[int(segment)]
+            path += f"[{segment}]"
         else:
-            return _ABSENT
-    return data
+            return _ABSENT, None, path + (f".{segment}" if not segment.isdigit() else f"[{segment}]")
+    return data, _member(hint, data), path
 
 
-def _type_at(kind: Any, segments: list[str]) -> Any:
-    """The type information at a path (the Struct's type for an object, a member of a union that fits)."""
-    for segment in segments:
-        kind = _structured(kind, segment)
-        if isinstance(kind, (mi.StructType, mi.DataclassType)):
-            kind = next((f.type for f in kind.fields if f.name == segment), None)
-        elif isinstance(kind, (mi.ListType, mi.TupleType, mi.VarTupleType, mi.SetType, mi.FrozenSetType)):
-            kind = getattr(kind, "item_type", None)
-        elif isinstance(kind, mi.DictType):
-            kind = kind.value_type
-        else:
-            return None
-    return _structured(kind, None)
+def _fits(value: Any, hint: Any) -> bool:
+    try:
+        msgspec.convert(value, hint, strict=True)
+        return True
+    except (msgspec.ValidationError, TypeError):
+        return False
 
 
-def _declared(parent: Any, field: list[str], values: tuple) -> tuple:
-    """A Literal's choices in the order the Struct declares them (msgspec sorts them)."""
-    if not isinstance(parent, (mi.StructType, mi.DataclassType)) or not field:
-        return values
-    hint = typing.get_type_hints(parent.cls).get(field[0])
-    declared = [a for a in typing.get_args(hint) if a in values]
-    return tuple(declared) if len(declared) == len(values) else values
+def _annotated(hint: Any) -> tuple[Any, dict[str, Any]]:
+    """The type without Annotated, and the bounds of its msgspec.Meta."""
+    if typing.get_origin(hint) is typing.Annotated:
+        base, *extras = typing.get_args(hint)
+        metas = [m for m in extras if isinstance(m, msgspec.Meta)]
+        return base, {k: getattr(m, k) for m in metas for k in ("ge", "le") if getattr(m, k) is not None}
+    return hint, {}
 
 
-def _structured(kind: Any, segment: str | None) -> Any:
-    """A union's member that has fields (or items, for an index), else the type itself."""
-    if isinstance(kind, mi.UnionType):
-        for member in kind.types:
-            if isinstance(member, (mi.StructType, mi.DataclassType)) and (segment is None or not segment.isdigit()):
-                return member
-            if isinstance(member, (mi.ListType, mi.DictType)) and segment is not None:
-                return member
-        return next((m for m in kind.types if not isinstance(m, mi.NoneType)), kind)
-    return kind
+def _member(hint: Any, data: Any) -> Any:
+    """The member of a union (``A | B | None``) that the data is an instance of, as JSON: an object is
+    a Struct or a dict, an array a list."""
+    if typing.get_origin(hint) not in (typing.Union, types.UnionType):
+        return hint
+    members = [m for m in typing.get_args(hint) if m is not type(None)]
+    for member in members:
+        base, _ = _annotated(member)
+        origin = typing.get_origin(base) or base
+        if isinstance(data, dict) and (origin is dict or isinstance(origin, type) and issubclass(origin, msgspec.Struct)):
+            return member
+        if isinstance(data, list) and origin in (list, tuple):
+            return member
+    return members[0] if len(members) == 1 else hint

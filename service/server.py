@@ -24,6 +24,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
+import msgspec
+
 from etasl.errors import EtaslError
 
 from etasl.network.session import NetworkConfig, message_bound, open_session
@@ -764,7 +766,7 @@ def _settings_for(upload: Upload, old: ContextEntry | None) -> tuple[ContextSett
             raise ProtocolError(f"settings.fsm = {settings.fsm!r}: no such file in the upload "
                                 f"(files: {', '.join(sorted(names))})")
         notes.append(f"statechart {settings.fsm} detached: the new files do not hold it")
-        settings = replace(settings, fsm=None)
+        settings = msgspec.structs.replace(settings, fsm=None)  # a msgspec Struct (settings.py)
     if "robot" in upload.settings and settings.robot is not None:
         check_robot(settings.robot, names)
     return settings, notes

@@ -8,12 +8,16 @@ unknown field or a bad value is refused with the name of the field and what is v
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
-from typing import Any
+from typing import Annotated, Any, Literal
+
+import msgspec
+from msgspec import Meta
+from msgspec.structs import force_setattr, replace
 
 from etasl.errors import SpecError
 from etasl.inputs import InputLimit, input_limits
 from etasl.network.errors import ProtocolError
+from etasl.schema import convert
 
 MAX_RATE = 1000.0
 DRIVER_KINDS = ("simulated", "zenoh")
@@ -21,42 +25,27 @@ COMMAND_KINDS = ("velocity", "position")
 BACKENDS = ("daqp", "piqp")
 ESTIMATOR_FILTERS = ("isam2", "kalman")  # etasl.estimators.online.FILTERS
 
-
-def _number(value: Any, where: str, low: float, high: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ProtocolError(f"{where} = {value!r}: expected a number")
-    if not low <= value <= high:
-        raise ProtocolError(f"{where} = {value}: valid {low:g} .. {high:g}")
-    return float(value)
+Text = Annotated[str, Meta(min_length=1, max_length=256)]
+Plain = bool | int | float | Annotated[str, Meta(max_length=4096)]  # a task parameter of crospi's kinds
 
 
-def _text(value: Any, where: str, allow_none: bool = True, limit: int = 256) -> str | None:
-    if value is None and allow_none:
-        return None
-    if not isinstance(value, str) or not value or len(value) > limit:
-        raise ProtocolError(f"{where} = {value!r}: expected a non-empty string of at most {limit} characters")
-    return value
+class _Settings(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):
+    """Settings from JSON: every field checked by its type (etasl.schema), no unknown field."""
 
 
-def _key(value: Any, where: str) -> str:
-    key = _text(value, where, allow_none=False)
+def _key(key: str, name: str) -> None:
     if any(c in key for c in "*$?#") or key.startswith("/") or key.endswith("/") or "//" in key:
-        raise ProtocolError(f"{where} = {key!r}: a concrete Zenoh key (no '*', '$', '?', '#', no empty chunk)")
-    return key
+        raise ValueError(f"{name} = {key!r}: a concrete Zenoh key (no '*', '$', '?', '#', no empty chunk)")
 
 
-def _check_fields(data: Any, cls: type, where: str) -> dict[str, Any]:
-    if not isinstance(data, dict):
-        raise ProtocolError(f"{where}: expected a JSON object, got {type(data).__name__}")
-    names = [f.name for f in fields(cls)]
-    unknown = sorted(set(data) - set(names))
-    if unknown:
-        raise ProtocolError(f"{where}: unknown field {unknown[0]!r}; valid fields: {', '.join(names)}")
-    return data
+def _finite(values: Any, what: str) -> None:
+    for name, v in values.items():
+        for item in v if isinstance(v, list) else [v]:
+            if isinstance(item, float) and not math.isfinite(item):
+                raise ValueError(f"{what}.{name} = {v!r:.80}: expected a finite number")
 
 
-@dataclass(frozen=True)
-class DriverSettings:
+class DriverSettings(_Settings):
     """The robot driver: the embedded simulated robot, or a robot on Zenoh keys of its own.
 
     The Zenoh driver contract: the robot publishes its joint state on ``state_key`` as JSON
@@ -69,41 +58,31 @@ class DriverSettings:
     setpoints, ``e_driver_timeout`` or ``e_driver_jump`` and ``e_error``, until a reset.
     """
 
-    kind: str = "simulated"
-    state_key: str | None = None
-    command_key: str | None = None
-    command: str = "velocity"
-    timeout: float = 0.1
-    jump_margin: float = 1.5
-    jump_tolerance: float = 0.01
+    kind: Literal[DRIVER_KINDS] = "simulated"
+    state_key: Text | None = None
+    command_key: Text | None = None
+    command: Literal[COMMAND_KINDS] = "velocity"
+    timeout: Annotated[float, Meta(ge=0.001, le=60.0)] = 0.1
+    jump_margin: Annotated[float, Meta(ge=0.0, le=1000.0)] = 1.5
+    jump_tolerance: Annotated[float, Meta(ge=0.0, le=100.0)] = 0.01
+
+    def __post_init__(self) -> None:
+        if 0 < self.jump_margin < 1:
+            raise ValueError(f"jump_margin = {self.jump_margin}: valid 0 (not watched) or 1 .. 1000")
+        for name in ("state_key", "command_key"):
+            if self.kind == "simulated":
+                force_setattr(self, name, None)  # the embedded robot has no keys
+            elif getattr(self, name) is None:
+                raise ValueError(f"a zenoh driver needs {name}")
+            else:
+                _key(getattr(self, name), name)
 
     @classmethod
     def from_json(cls, data: Any, where: str = "settings.driver") -> "DriverSettings":
-        if isinstance(data, str):
-            data = {"kind": data}
-        d = _check_fields(data, cls, where)
-        kind = d.get("kind", "simulated")
-        if kind not in DRIVER_KINDS:
-            raise ProtocolError(f"{where}.kind = {kind!r}; valid: {', '.join(DRIVER_KINDS)}")
-        command = d.get("command", "velocity")
-        if command not in COMMAND_KINDS:
-            raise ProtocolError(f"{where}.command = {command!r}; valid: {', '.join(COMMAND_KINDS)}")
-        timeout = _number(d.get("timeout", 0.1), f"{where}.timeout", 0.001, 60.0)
-        margin = _number(d.get("jump_margin", 1.5), f"{where}.jump_margin", 0.0, 1000.0)
-        if 0 < margin < 1:
-            raise ProtocolError(f"{where}.jump_margin = {margin}: valid 0 (not watched) or 1 .. 1000")
-        tolerance = _number(d.get("jump_tolerance", 0.01), f"{where}.jump_tolerance", 0.0, 100.0)
-        if kind == "simulated":
-            return cls(kind, None, None, command, timeout, margin, tolerance)
-        for name in ("state_key", "command_key"):
-            if d.get(name) is None:
-                raise ProtocolError(f"{where}: a zenoh driver needs {name}")
-        return cls(kind, _key(d["state_key"], f"{where}.state_key"), _key(d["command_key"], f"{where}.command_key"),
-                   command, timeout, margin, tolerance)
+        return convert({"kind": data} if isinstance(data, str) else data, cls, where, ProtocolError)
 
 
-@dataclass(frozen=True)
-class EstimatorSettings:
+class EstimatorSettings(_Settings):
     """The online estimator of a context: an Estimator{} the spec declares (``name``) and, optionally,
     the run-time level of the estimator language's override order: ``initial_value`` (name -> value,
     or a list in uncertaintyVar order), ``initial_cov`` (as in Estimator{}; its rows in the order of
@@ -112,36 +91,21 @@ class EstimatorSettings:
     smoother, default) or ``kalman`` (the iterated Kalman filter). The estimator's
     own checks judge the values when the context is built."""
 
-    name: str
-    initial_value: dict[str, float] | list[float] | None = None
+    name: Text
+    initial_value: dict[str, Any] | list[Any] | None = None  # name -> value, or a list of values
     initial_cov: Any = None
     initial_cov_names: list[str] | None = None  # the variables of initial_cov's rows (default: uncertaintyVar order)
-    meas_cov: dict[str, Any] | None = None
-    filter: str = "isam2"
+    meas_cov: dict[str, Any] | None = None  # measurement name -> covariance
+    filter: Literal[ESTIMATOR_FILTERS] = "isam2"
 
     @classmethod
     def from_json(cls, data: Any, where: str = "settings.estimator") -> "EstimatorSettings | None":
         if data is None:
             return None
-        if isinstance(data, str):
-            data = {"name": data}
-        d = _check_fields(data, cls, where)
-        value, names, meas_cov = d.get("initial_value"), d.get("initial_cov_names"), d.get("meas_cov")
-        if value is not None and not isinstance(value, (dict, list)):
-            raise ProtocolError(f"{where}.initial_value: expected an object name: value or a list of values")
-        if names is not None and not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
-            raise ProtocolError(f"{where}.initial_cov_names: expected a list of variable names")
-        if meas_cov is not None and not isinstance(meas_cov, dict):
-            raise ProtocolError(f"{where}.meas_cov: expected an object measurement name: covariance")
-        filter_ = d.get("filter", "isam2")
-        if filter_ not in ESTIMATOR_FILTERS:
-            raise ProtocolError(f"{where}.filter = {filter_!r}; valid: {', '.join(ESTIMATOR_FILTERS)}")
-        return cls(_text(d.get("name"), f"{where}.name", allow_none=False), value, d.get("initial_cov"), names,
-                   meas_cov, filter_)
+        return convert({"name": data} if isinstance(data, str) else data, cls, where, ProtocolError)
 
 
-@dataclass(frozen=True)
-class CrospiSettings:
+class CrospiSettings(_Settings):
     """What a crospi task (``require("task_requirements")``) reads besides its file: ``setup`` (an
     uploaded ``*.setup.json``: the robot of ``reqs.robot_model``), ``skills`` and ``skill`` (an
     uploaded task list and the task whose parameters the task gets; a JSON object of parameters needs
@@ -149,47 +113,23 @@ class CrospiSettings:
     ``get_package_share_directory`` is the upload: a file inside such a package is found by its name
     among the uploaded files, which have no folders). Files are named as uploaded; see etasl.crospi."""
 
-    setup: str | None = None
-    skills: str | None = None
-    skill: str | None = None
-    parameters: dict[str, Any] = field(default_factory=dict)
-    packages: tuple[str, ...] = ()
+    setup: Text | None = None
+    skills: Text | None = None
+    skill: Text | None = None
+    parameters: Annotated[dict[str, Plain | Annotated[list[Plain], Meta(max_length=10_000)]], Meta(max_length=256)] = {}
+    packages: Annotated[tuple[Annotated[str, Meta(min_length=1, max_length=128)], ...], Meta(max_length=64)] = ()
+
+    def __post_init__(self) -> None:
+        if self.skill is not None and self.skills is None:
+            raise ValueError(f"skill = {self.skill!r}: name the uploaded task list in skills")
+        _finite(self.parameters, "parameters")
 
     @classmethod
     def from_json(cls, data: Any, where: str = "settings.crospi") -> "CrospiSettings | None":
-        if data is None:
-            return None
-        d = _check_fields(data, cls, where)
-        names = {k: _text(d.get(k), f"{where}.{k}") for k in ("setup", "skills", "skill")}
-        if names["skill"] is not None and names["skills"] is None:
-            raise ProtocolError(f"{where}.skill = {names['skill']!r}: name the uploaded task list in {where}.skills")
-        packages = d.get("packages", [])
-        if not isinstance(packages, list) or len(packages) > 64:
-            raise ProtocolError(f"{where}.packages: expected a list of at most 64 package names")
-        return cls(names["setup"], names["skills"], names["skill"], _task_parameters(d.get("parameters", {}), where),
-                   tuple(_text(p, f"{where}.packages[{k}]", allow_none=False, limit=128) for k, p in enumerate(packages)))
+        return None if data is None else convert(data, cls, where, ProtocolError)
 
 
-def _task_parameters(value: Any, where: str) -> dict[str, Any]:
-    """name -> a number, string, boolean or a list of those (a task parameter of crospi's kinds)."""
-    if not isinstance(value, dict) or len(value) > 256:
-        raise ProtocolError(f"{where}.parameters: expected an object of at most 256 name: value pairs")
-
-    def plain(v: Any) -> bool:
-        if isinstance(v, bool) or isinstance(v, str) and len(v) <= 4096:
-            return True
-        return isinstance(v, (int, float)) and math.isfinite(v)
-
-    for name, v in value.items():
-        ok = plain(v) or isinstance(v, list) and len(v) <= 10_000 and all(plain(item) for item in v)
-        if not ok:
-            raise ProtocolError(f"{where}.parameters.{name} = {v!r:.80}: expected a number, string, boolean or a list "
-                                "of those")
-    return dict(value)
-
-
-@dataclass(frozen=True)
-class ContextSettings:
+class ContextSettings(_Settings):
     """rate (Hz, up to 1 kHz), decimation (a state sample every n ticks), autostart, driver, robot
     (a robot name of example-robot-data or an uploaded ``.urdf`` file, for dashboards), fsm (an
     uploaded statechart file; statecharts lists every file attached so far, which stays a
@@ -201,22 +141,25 @@ class ContextSettings:
     default 1e6 for both, see ``etasl.inputs.InputLimit``), crospi (a crospi task's setup, skill
     parameters and packages: CrospiSettings)."""
 
-    rate: float = 100.0
-    decimation: int = 10
+    rate: Annotated[float, Meta(ge=0.1, le=MAX_RATE)] = 100.0
+    decimation: Annotated[int, Meta(ge=1, le=100000)] = 10
     autostart: bool = True
-    driver: DriverSettings = field(default_factory=DriverSettings)
-    robot: str | None = None
-    fsm: str | None = None
-    statecharts: tuple[str, ...] = ()  # every file attached as a statechart so far: never a task file
-    event_postfix: str | None = None
-    backend: str = "daqp"
-    regularization: float | None = None
+    driver: DriverSettings = DriverSettings()
+    robot: Text | None = None
+    fsm: Text | None = None
+    statecharts: Annotated[tuple[Text, ...], Meta(max_length=256)] = ()  # every file attached as a statechart so far
+    event_postfix: Text | None = None
+    backend: Literal[BACKENDS] = "daqp"
+    regularization: Annotated[float, Meta(ge=1e-12, le=1.0)] | None = None
     native: bool = True
     diagnostics: bool = True
     estimator: EstimatorSettings | None = None
-    params: dict[str, float | str] = field(default_factory=dict)
-    input_limits: dict[str, InputLimit] = field(default_factory=dict)
+    params: Annotated[dict[str, float | Annotated[str, Meta(max_length=4096)]], Meta(max_length=256)] = {}
+    input_limits: dict[str, InputLimit] = {}  # read by etasl.inputs.input_limits
     crospi: CrospiSettings | None = None
+
+    def __post_init__(self) -> None:
+        _finite(self.params, "params")
 
     @property
     def period(self) -> float:
@@ -225,64 +168,21 @@ class ContextSettings:
     @classmethod
     def from_json(cls, data: Any, base: "ContextSettings | None" = None, where: str = "settings") -> "ContextSettings":
         """Settings from JSON; fields not given keep their value in ``base`` (default: the defaults)."""
-        d = _check_fields(data, cls, where)
-        s = base or cls()
-        changes: dict[str, Any] = {}
-        if "rate" in d:
-            changes["rate"] = _number(d["rate"], f"{where}.rate", 0.1, MAX_RATE)
-        if "decimation" in d:
-            changes["decimation"] = int(_number(d["decimation"], f"{where}.decimation", 1, 100000))
-        for name in ("autostart", "diagnostics", "native"):
-            if name in d:
-                if not isinstance(d[name], bool):
-                    raise ProtocolError(f"{where}.{name} = {d[name]!r}: expected true or false")
-                changes[name] = d[name]
-        if "driver" in d:
-            changes["driver"] = DriverSettings.from_json(d["driver"], f"{where}.driver")
-        if "estimator" in d:
-            changes["estimator"] = EstimatorSettings.from_json(d["estimator"], f"{where}.estimator")
-        for name in ("robot", "fsm", "event_postfix"):
-            if name in d:
-                changes[name] = _text(d[name], f"{where}.{name}")
-        known = _statecharts(d["statecharts"], f"{where}.statecharts") if "statecharts" in d else s.statecharts
-        changes["statecharts"] = tuple(dict.fromkeys([*known, *([changes["fsm"]] if changes.get("fsm") else [])]))
-        if "backend" in d:
-            if d["backend"] not in BACKENDS:
-                raise ProtocolError(f"{where}.backend = {d['backend']!r}; valid: {', '.join(BACKENDS)}")
-            changes["backend"] = d["backend"]
-        if "regularization" in d:
-            value = d["regularization"]
-            changes["regularization"] = None if value is None else _number(value, f"{where}.regularization", 1e-12, 1.0)
-        if "params" in d:
-            changes["params"] = _params(d["params"], f"{where}.params")
-        if "input_limits" in d:
+        if isinstance(data, dict):  # the short forms "driver": "zenoh", "estimator": "name"
+            data = {k: {"kind": v} if k == "driver" and isinstance(v, str) else
+                    {"name": v} if k == "estimator" and isinstance(v, str) else v for k, v in data.items()}
+        given = convert({k: v for k, v in data.items() if k != "input_limits"} if isinstance(data, dict) else data,
+                        cls, where, ProtocolError)
+        changes = {name: getattr(given, name) for name in data}
+        if "input_limits" in data:
             try:
-                changes["input_limits"] = input_limits(d["input_limits"], f"{where}.input_limits")
+                changes["input_limits"] = input_limits(data["input_limits"], f"{where}.input_limits")
             except SpecError as error:
                 raise ProtocolError(str(error)) from None
-        if "crospi" in d:
-            changes["crospi"] = CrospiSettings.from_json(d["crospi"], f"{where}.crospi")
+        s = base or cls()
+        known = changes.get("statecharts", s.statecharts)
+        changes["statecharts"] = tuple(dict.fromkeys([*known, *([changes["fsm"]] if changes.get("fsm") else [])]))
         return replace(s, **changes)
 
     def to_json(self) -> dict[str, Any]:
-        return asdict(self)
-
-
-def _statecharts(value: Any, where: str) -> tuple[str, ...]:
-    if not isinstance(value, (list, tuple)) or len(value) > 256:
-        raise ProtocolError(f"{where}: expected a list of file names")
-    return tuple(_text(v, f"{where}[{k}]", allow_none=False) for k, v in enumerate(value))
-
-
-def _params(value: Any, where: str) -> dict[str, float | str]:
-    if not isinstance(value, dict) or len(value) > 256:
-        raise ProtocolError(f"{where}: expected an object of at most 256 name: number or string pairs")
-    out: dict[str, float | str] = {}
-    for name, v in value.items():
-        if isinstance(v, str) and len(v) <= 4096:
-            out[name] = v
-        elif isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
-            out[name] = float(v)
-        else:
-            raise ProtocolError(f"{where}.{name} = {v!r}: expected a finite number or a string")
-    return out
+        return msgspec.to_builtins(self)

@@ -484,11 +484,12 @@ def test_crospi_settings_are_checked(app):
     from etasl.service.settings import ContextSettings
 
     with pytest.raises(ProtocolError, match=r"settings.crospi.skill = 'Home': name the uploaded task list in "
-                                            r"settings.crospi.skills"):
+                                            r"skills"):
         ContextSettings.from_json({"crospi": {"skill": "Home"}})
     with pytest.raises(ProtocolError, match=r"settings.crospi: unknown field 'package'"):
         ContextSettings.from_json({"crospi": {"package": ["x"]}})
-    with pytest.raises(ProtocolError, match=r"settings.crospi.parameters.v = \{'a': 1\}: expected a number, string"):
+    with pytest.raises(ProtocolError, match=r"settings.crospi.parameters.v = \{'a': 1\}: expected true or false, a "
+                                            r"number, a string or an array"):
         ContextSettings.from_json({"crospi": {"parameters": {"v": {"a": 1}}}})
     stored = ContextSettings.from_json({"crospi": {"skills": "s.json", "skill": "T", "packages": ["p"]}})
     again = ContextSettings.from_json({"crospi": json.loads(json.dumps(stored.to_json()["crospi"]))})

@@ -398,9 +398,9 @@ def test_auxiliary_that_uses_itself_is_refused(doc: dict):
 
 
 MUTATIONS: list[tuple[str, Callable[[dict], None], str]] = [
-    ("missing field", lambda d: d["variables"][1].pop("vartype"), "variables[1].vartype: missing field"),
-    ("unknown field", lambda d: d["variables"][1].update(shell="rm -rf /"), "variables[1].shell: unknown field"),
-    ("wrong type", lambda d: d["variables"][1].update(name=5), "variables[1].name: expected a string"),
+    ("missing field", lambda d: d["variables"][1].pop("vartype"), "variables[1]: missing field 'vartype'; valid fields: name, vartype"),
+    ("unknown field", lambda d: d["variables"][1].update(shell="rm -rf /"), "variables[1]: unknown field 'shell'; valid fields"),
+    ("wrong type", lambda d: d["variables"][1].update(name=5), "variables[1].name = 5: expected a string"),
     ("unknown vartype", lambda d: d["variables"][1].update(vartype="joint"), "unknown vartype 'joint'"),
     ("duplicate variable", lambda d: d["variables"].append(copy.deepcopy(d["variables"][1])), "variables[2]"),
     ("duplicate row", lambda d: d["constraints"].append(copy.deepcopy(d["constraints"][0])),

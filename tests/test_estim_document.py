@@ -80,7 +80,7 @@ def test_a_bad_field_of_an_estimator_is_refused_by_its_path():
     assert refused(doc).startswith("extensions.estimators[0]: Estimator 'conveyor': field uncertaintyVar")
     doc = conveyor_document()
     del doc["extensions"]["estimators"][0]["processCov"]
-    assert refused(doc) == "extensions.estimators[0].processCov: missing field"
+    assert refused(doc).startswith("extensions.estimators[0]: missing field 'processCov'; valid fields: name, ")
     doc = conveyor_document()
     doc["extensions"]["estimators"][0]["measurements"][0]["cov"] = [["a"]]
     assert refused(doc) == ("extensions.estimators[0].measurements[0]: Meas 'camera': field cov: "

@@ -174,9 +174,9 @@ def test_estimator_settings_take_a_name_or_run_time_values_and_round_trip():
     full = ContextSettings.from_json({"estimator": {"name": "c", "initial_value": {"a": 1.0}, "initial_cov": [[2.0]],
                                                     "meas_cov": {"m": 0.1}}})
     assert ContextSettings.from_json(full.to_json()) == full  # as stored and restored
-    with pytest.raises(ProtocolError, match="settings.estimator.initial_value: expected an object"):
+    with pytest.raises(ProtocolError, match="settings.estimator.initial_value = 1.0: expected an object, an array or null"):
         ContextSettings.from_json({"estimator": {"name": "c", "initial_value": 1.0}})
-    with pytest.raises(ProtocolError, match="settings.estimator.name = None"):
+    with pytest.raises(ProtocolError, match="settings.estimator: missing field 'name'"):
         ContextSettings.from_json({"estimator": {"initial_cov": 1.0}})
 
 
@@ -185,5 +185,5 @@ def test_a_file_attached_as_statechart_stays_one_after_it_is_detached():
     detached = ContextSettings.from_json({"fsm": None}, attached)
     assert attached.statecharts == detached.statecharts == ("coordination.lua",) and detached.fsm is None
     assert ContextSettings.from_json(detached.to_json()) == detached
-    with pytest.raises(ProtocolError, match="settings.statecharts: expected a list of file names"):
+    with pytest.raises(ProtocolError, match="settings.statecharts = 'coordination.lua': expected an array"):
         ContextSettings.from_json({"statecharts": "coordination.lua"})

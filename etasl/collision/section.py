@@ -16,16 +16,31 @@ e.g. of a ConvexObject file: its vertices), rebuilt through the same constructor
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Annotated, Any, Callable
+
+import msgspec
 
 from ..context import Context
-from ..document import DocumentSection, check_fields, check_list
-from ..errors import SpecError
+from ..document import DocumentSection, Shape
+from ..errors import SerializationError, SpecError
 from ..expr import Expr, Frame
+from ..schema import convert
 from .pairs import attach_pair, collision_pairs
 from .shapes import shape_from_data
 
-PAIR_KEYS = ("name", "frame1", "shape1", "radius1", "margin1", "frame2", "shape2", "radius2", "margin2")
+
+class _Pair(Shape):
+    """A pair: the frames are references, the shapes are read by shape_from_data, the numbers by attach_pair."""
+
+    name: Annotated[str, msgspec.Meta(min_length=1)]
+    frame1: Any
+    shape1: Any
+    radius1: Any
+    margin1: Any
+    frame2: Any
+    shape2: Any
+    radius2: Any
+    margin2: Any
 
 
 def expressions(ctx: Context) -> list[Expr]:
@@ -42,18 +57,14 @@ def write(ctx: Context, ref: Callable[[Expr], dict]) -> list[dict[str, Any]] | N
 
 
 def read(data: Any, ctx: Context, expr: Callable[..., Expr], path: str) -> None:
-    for k, item in enumerate(check_list(data, path)):
+    for k, p in enumerate(convert(data, list[_Pair], path, SerializationError)):
         where = f"{path}[{k}]"
-        p = check_fields(item, where, PAIR_KEYS)
-        if not isinstance(p["name"], str) or not p["name"]:
-            raise SpecError(f"{where}.name: a pair's name must be a non-empty string, got {p['name']!r}")
-        frame1 = expr(p["frame1"], f"{where}.frame1", Frame)
-        frame2 = expr(p["frame2"], f"{where}.frame2", Frame)
-        shape1 = shape_from_data(p["shape1"], f"{where}.shape1")
-        shape2 = shape_from_data(p["shape2"], f"{where}.shape2")
+        frame1 = expr(p.frame1, f"{where}.frame1", Frame)
+        frame2 = expr(p.frame2, f"{where}.frame2", Frame)
+        shape1 = shape_from_data(p.shape1, f"{where}.shape1")
+        shape2 = shape_from_data(p.shape2, f"{where}.shape2")
         try:
-            attach_pair(ctx, p["name"], frame1, shape1, p["radius1"], p["margin1"], frame2, shape2, p["radius2"],
-                        p["margin2"])
+            attach_pair(ctx, p.name, frame1, shape1, p.radius1, p.margin1, frame2, shape2, p.radius2, p.margin2)
         except SpecError as error:
             raise SpecError(f"{where}: {error}") from None
 
