@@ -883,7 +883,8 @@ class _DocumentReader:
     def _joint_limits(self, value: list[_JointLimit]) -> None:
         """The robot's joint limits, through the builder's checks."""
         for path, j in _items(value, "joint_limits"):
-            numbers = {k: _decode_number(getattr(j, k), f"{path}.{k}", "any") for k in ("lower", "upper", "velocity", "K")}
+            numbers = {k: _decode_number(getattr(j, k), f"{path}.{k}", "any")
+                       for k in ("lower", "upper", "velocity", "K")}
             try:
                 self.ctx.joint_limit(j.name, **numbers)
             except SerializationError:
@@ -1017,7 +1018,8 @@ class _DocumentReader:
         if kind not in CONTROLLERS:
             raise SerializationError(f"{path}.kind: unknown controller {kind!r}; valid: {', '.join(CONTROLLERS)}")
         names = tuple(CONTROLLERS[kind].defaults)
-        wrong = [(k, "missing") for k in names if k not in c.params] + [(k, "unknown") for k in c.params if k not in names]
+        wrong = [(k, "missing") for k in names if k not in c.params] + [(k, "unknown") for k in c.params
+                                                                         if k not in names]
         if wrong:  # the parameters depend on the kind: no fixed shape
             raise SerializationError(f"{path}.params: {wrong[0][1]} field {wrong[0][0]!r}; valid fields of a {kind} "
                                      f"controller: {', '.join(names)}")

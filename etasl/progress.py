@@ -1,11 +1,10 @@
-"""The progress display of long runs (``etasl simulate``, ``etasl calibrate``): a tqdm bar on stderr."""
+"""The progress display of long runs (``etasl simulate``, ``etasl calibrate``): a tqdm bar on stderr
+(tqdm is imported when a bar is made)."""
 
 from __future__ import annotations
 
 import sys
 from typing import TextIO
-
-from tqdm import tqdm
 
 STEPS = 1000  # the bar's resolution: a tenth of a percent
 
@@ -15,8 +14,10 @@ class Progress:
     after it; ``close()`` ends its line. Also a context manager that closes it."""
 
     def __init__(self, label: str, stream: TextIO | None = None):
-        self.bar = tqdm(total=STEPS, desc=label, file=stream or sys.stderr, bar_format="{l_bar}{bar}| {elapsed}{postfix}",
-                        dynamic_ncols=True)
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=STEPS, desc=label, file=stream or sys.stderr, dynamic_ncols=True,
+                        bar_format="{l_bar}{bar}| {elapsed}{postfix}")
 
     def __call__(self, fraction: float, message: str = "") -> None:
         self.bar.n = round(STEPS * min(max(fraction, 0.0), 1.0))

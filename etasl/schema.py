@@ -155,7 +155,8 @@ def _member(hint: Any, data: Any) -> Any:
     for member in members:
         base, _ = _annotated(member)
         origin = typing.get_origin(base) or base
-        if isinstance(data, dict) and (origin is dict or isinstance(origin, type) and issubclass(origin, msgspec.Struct)):
+        is_struct = isinstance(origin, type) and issubclass(origin, msgspec.Struct)
+        if isinstance(data, dict) and (origin is dict or is_struct):
             return member
         if isinstance(data, list) and origin in (list, tuple):
             return member

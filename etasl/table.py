@@ -1,11 +1,13 @@
 """Tables of numbers from CSV or Parquet files, read by pyarrow: estimator data sets, demonstrations, traces.
 
 A table has a header with unique column names and one row per sample; an empty cell (a null in
-Parquet) is kept as a null. pyarrow is imported when a file is read (it takes 0.15 s or more). Every problem is a :class:`TableError` naming the file, and the row
+Parquet) is kept as a null. Every problem is a :class:`TableError` naming the file, and the row
 (1-based, counted below the header; blank lines are not rows) and the column where there is one::
 
     data.csv: row 2, column 'z': 'abc' is not a number
     data.csv: row 1 (line 2) has 7 cells; the header has 8
+
+pyarrow is imported when a file is read (the import takes 0.15 s or more).
 """
 
 from __future__ import annotations
@@ -137,9 +139,9 @@ def _text_cells(path: Path, name: str) -> list[str | None]:
     import pyarrow.csv as pcsv
 
     try:
-        table = pcsv.read_csv(path, read_options=pcsv.ReadOptions(use_threads=False),
-                              convert_options=pcsv.ConvertOptions(include_columns=[name], column_types={name: pa.string()},
-                                                                  null_values=[""], strings_can_be_null=True))
+        convert = pcsv.ConvertOptions(include_columns=[name], column_types={name: pa.string()}, null_values=[""],
+                                      strings_can_be_null=True)
+        table = pcsv.read_csv(path, read_options=pcsv.ReadOptions(use_threads=False), convert_options=convert)
     except pa.ArrowInvalid as error:
         raise TableError(f"{path}: column '{name}': not text: {error}") from None
     return table.column(0).to_pylist()

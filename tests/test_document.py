@@ -398,8 +398,17 @@ def test_auxiliary_that_uses_itself_is_refused(doc: dict):
 
 
 MUTATIONS: list[tuple[str, Callable[[dict], None], str]] = [
-    ("missing field", lambda d: d["variables"][1].pop("vartype"), "variables[1]: missing field 'vartype'; valid fields: name, vartype"),
-    ("unknown field", lambda d: d["variables"][1].update(shell="rm -rf /"), "variables[1]: unknown field 'shell'; valid fields"),
+    ("missing field", lambda d: d["variables"][1].pop("vartype"),
+     "variables[1]: missing field 'vartype'; valid fields: name, vartype"),
+    ("unknown field", lambda d: d["variables"][1].update(shell="rm -rf /"),
+     "variables[1]: unknown field 'shell'; valid fields"),
+    ("misspelled top-level field", lambda d: d.update(monitor=d.pop("monitors")),
+     "the document: unknown field 'monitor'; did you mean 'monitors'?"),
+    ("node index not an integer", lambda d: d["constraints"][0]["model"]["nodes"].__setitem__(0, "1"),
+     "constraints[0].model.nodes[0] = '1': expected an integer"),
+    ("unknown controller parameter",
+     lambda d: d["constraints"][0]["controller_lower"]["params"].update(gain=d["constraints"][0]["weight"]),
+     "constraints[0].controller_lower.params: unknown field 'gain'; valid fields of a proportional controller: K"),
     ("wrong type", lambda d: d["variables"][1].update(name=5), "variables[1].name = 5: expected a string"),
     ("unknown vartype", lambda d: d["variables"][1].update(vartype="joint"), "unknown vartype 'joint'"),
     ("duplicate variable", lambda d: d["variables"].append(copy.deepcopy(d["variables"][1])), "variables[2]"),

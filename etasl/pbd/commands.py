@@ -121,7 +121,8 @@ def add_pbd_commands(commands: argparse._SubParsersAction) -> None:
     fit = sub.add_parser("fit", help="fit a trajectory model (pPCA) to demonstrations in CSV or Parquet files",
                          epilog="examples:\n  etasl pbd fit demo1.csv demo2.csv demo3.csv --out reach.pbd.json\n"
                                 "  etasl pbd fit demo*.csv --out reach.pbd.json --columns x,y,z --modes 2 --path-length")
-    fit.add_argument("demonstrations", nargs="+", help="CSV or Parquet files, one demonstration each: time and the dof columns")
+    fit.add_argument("demonstrations", nargs="+", help="CSV or Parquet files, one demonstration each: time and the "
+                                                                    "dof columns")
     fit.add_argument("--out", help=f"the model file to write, a name ending in {SUFFIX} (default {DEFAULT_OUT})")
     fit.add_argument("--columns", help="the dof columns, comma-separated (default: all but time)")
     fit.add_argument("--points", type=int, default=DEFAULT_POINTS,
@@ -142,7 +143,8 @@ def add_pbd_commands(commands: argparse._SubParsersAction) -> None:
     refit.add_argument("--out", help="the refitted model file (default: the model file itself)")
     refit.add_argument("--columns", help="the dof columns, comma-separated (default: all but time)")
     refit.set_defaults(run=run_refit)
-    demo = sub.add_parser("demo", help=f"a CSV or Parquet demonstration as a demonstration file ({DEMONSTRATION_SUFFIX}) "
+    demo = sub.add_parser("demo", help=f"a CSV or Parquet demonstration as a demonstration file "
+                                       f"({DEMONSTRATION_SUFFIX}) "
                                        "that refits its model when uploaded with it",
                           epilog="examples:\n  etasl pbd demo demo4.csv --model reach.pbd.json")
     demo.add_argument("demonstration", help="the CSV or Parquet file: time and the dof columns")
