@@ -11,7 +11,6 @@ from .errors import EtaslError
 #: Packages outside the core add their subcommands through this entry-point group (pyproject.toml).
 COMMANDS_GROUP = "etasl.commands"
 COMMAND_ORDER = ("fsm", "serve", "clients", "estimators")  # the order of the help text
-RERUN_RATE = 200.0  # samples a simulated second at most, with --rerun
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -39,14 +38,14 @@ def _run_simulation(args: argparse.Namespace) -> int:
     bar = Progress("simulate") if sys.stderr.isatty() and args.duration / args.dt > 2000 else None
     coordination = args.coordination(args, ctx) if args.coordination else None  # e.g. etasl.fsm's --fsm
     coordinate = coordination.coordinate if coordination else None
-    view = _rerun_view(args)  # --rerun
+    view = args.view(args) if args.view else None  # e.g. etasl.dashboard's --rerun: sees each tick
     hooks = {"before_tick": view.before_tick, "on_tick": view.on_tick} if view else {}
     try:
         trace = simulate(ctx, args.duration, args.dt, settings, progress=bar,
                          coordination=view.coordinated(coordinate) if view and coordinate else coordinate, **hooks)
     except BaseException:
         if view:
-            view.dashboard.close()
+            view.close()
         raise
     finally:
         if bar:
@@ -62,32 +61,8 @@ def _run_simulation(args: argparse.Namespace) -> int:
     if trace.error:
         print(f"error: {trace.error}", file=sys.stderr)
     if view is not None:
-        from .dashboard import keep_serving
-
-        try:
-            keep_serving(view.dashboard, args.rerun_linger, lambda line: print(line, flush=True))
-        finally:
-            view.dashboard.close()
+        view.finish(lambda line: print(line, flush=True))
     return 1 if trace.error else 0
-
-
-def _rerun_view(args: argparse.Namespace):
-    """``--rerun``: the run streamed to Rerun (etasl.dashboard), the robot of ``--robot``; None without."""
-    if args.rerun is None:
-        if args.robot or args.rerun_linger is not None:
-            raise EtaslError(f"{'--robot' if args.robot else '--rerun-linger'} is an option of --rerun: give --rerun too")
-        return None
-    from pathlib import Path
-
-    from .dashboard import Dashboard, SimulationView, rerun_target
-    from .robot import find_robot_urdf
-
-    target = rerun_target(args.rerun) or "spawn"  # (never None: --rerun was given)
-    urdf = find_robot_urdf(args.robot) if args.robot else None
-    dashboard = Dashboard(target, robot_of=lambda context: urdf, max_rate=RERUN_RATE, timeline="sim_time",
-                          sample_clock=True)
-    print(f"Rerun: {dashboard.address}", flush=True)
-    return SimulationView(dashboard, Path(args.spec[-1]).stem)
 
 
 def _lua_options(args: argparse.Namespace):
@@ -184,15 +159,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--setup", metavar="FILE", help="a crospi *.setup.json: the robot of task_requirements' robot_model")
     sim.add_argument("--params", metavar="FILE", help="task parameters: a crospi task list (with --skill) or a JSON object")
     sim.add_argument("--skill", metavar="NAME", help="the task of --params whose parameters the task file gets")
-    sim.add_argument("--rerun", nargs="*", metavar="TARGET",
-                     help="stream the run to Rerun on the simulated clock: alone a spawned viewer; web [PORT [GRPC_PORT]] "
-                          "(the web viewer, defaults 9090 and 9876, listening on all interfaces; served after the run "
-                          "until Ctrl-C); grpc [URL] (a running viewer); or FILE.rrd")
-    sim.add_argument("--robot", metavar="ROBOT_OR_URDF",
-                     help="with --rerun: the robot to show, a robot name of example-robot-data or a .urdf file")
-    sim.add_argument("--rerun-linger", type=float, default=None, metavar="S",
-                     help="with --rerun web: serve S seconds after the run instead of until Ctrl-C")
-    sim.set_defaults(run=_simulate, coordination=None)  # packages may add coordination (etasl.fsm: --fsm)
+    # packages add options through etasl.commands entry points: a coordination of the groups (etasl.fsm:
+    # --fsm) and a view of each tick (etasl.dashboard: --rerun), as factories of the parsed arguments
+    sim.set_defaults(run=_simulate, coordination=None, view=None)
     order = {name: i for i, name in enumerate(COMMAND_ORDER)}
     for entry in sorted(metadata.entry_points(group=COMMANDS_GROUP), key=lambda e: order.get(e.name, len(order))):
         try:

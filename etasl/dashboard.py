@@ -50,6 +50,7 @@ import numpy as np
 from .network.errors import ServiceError
 
 DEFAULT_GRPC = "rerun+http://127.0.0.1:9876/proxy"
+SIMULATION_RATE = 200.0  # samples a simulated second at most, with simulate --rerun
 DEFAULT_WEB_PORT, DEFAULT_GRPC_PORT = 9090, 9876
 TARGETS = "spawn, web [PORT [GRPC_PORT]], grpc [URL] or FILE.rrd"  # the target forms, for error messages
 TRAIL = 2000  # points kept of an output's path
@@ -226,11 +227,21 @@ class SimulationView:
     (etasl.diagnostics); then the velocities the tick commanded, the outputs and the events it fired.
     """
 
-    def __init__(self, dashboard: Dashboard, context: str):
-        self.dashboard, self.context = dashboard, context
+    def __init__(self, dashboard: Dashboard, context: str, linger: float | None = None):
+        self.dashboard, self.context, self.linger = dashboard, context, linger
         self.coordinator: Any = None
         self._diagnostics: Any = None
         self._sample: dict[str, Any] | None = None
+
+    def finish(self, say: Callable[[str], None] = print) -> None:
+        """After the run: a web target goes on serving (``linger`` seconds, None: until Ctrl-C); then closed."""
+        try:
+            keep_serving(self.dashboard, self.linger, say)
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        self.dashboard.close()
 
     def coordinated(self, coordination: Callable[[Any], Any]) -> Callable[[Any], Any]:
         """``coordination`` (simulate's argument), keeping the coordinator it makes."""
@@ -305,6 +316,40 @@ def show_measurements(target: str, title: str, series: list[MeasurementSeries],
     for name, (value, std) in estimates.items():
         rec.log(path(title, "estimates", name), rr.TextLog(f"{name} = {value:.6g} (std {std:.3g})"), static=True)
     return dashboard
+
+
+def simulation_view(args: Any) -> SimulationView | None:
+    """``etasl simulate --rerun``: the run streamed to Rerun, the robot of ``--robot``; None without."""
+    from .errors import EtaslError
+    from .robot import find_robot_urdf
+
+    if args.rerun is None:
+        if args.robot or args.rerun_linger is not None:
+            raise EtaslError(f"{'--robot' if args.robot else '--rerun-linger'} is an option of --rerun: give --rerun too")
+        return None
+    target = rerun_target(args.rerun) or "spawn"  # (never None: --rerun was given)
+    urdf = find_robot_urdf(args.robot) if args.robot else None
+    dashboard = Dashboard(target, robot_of=lambda context: urdf, max_rate=SIMULATION_RATE, timeline="sim_time",
+                          sample_clock=True)
+    print(f"Rerun: {dashboard.address}", flush=True)
+    return SimulationView(dashboard, Path(args.spec[-1]).stem, args.rerun_linger)
+
+
+def add_simulate_rerun(commands: Any) -> None:
+    """Adds ``--rerun``, ``--robot`` and ``--rerun-linger`` to ``etasl simulate`` (an ``etasl.commands``
+    entry point: the core's command line names no dashboard)."""
+    simulate = commands.choices.get("simulate")
+    if simulate is None:
+        return
+    simulate.add_argument("--rerun", nargs="*", metavar="TARGET",
+                          help="stream the run to Rerun on the simulated clock: alone a spawned viewer; web [PORT "
+                               "[GRPC_PORT]] (the web viewer, defaults 9090 and 9876, listening on all interfaces; "
+                               "served after the run until Ctrl-C); grpc [URL] (a running viewer); or FILE.rrd")
+    simulate.add_argument("--robot", metavar="ROBOT_OR_URDF",
+                          help="with --rerun: the robot to show, a robot name of example-robot-data or a .urdf file")
+    simulate.add_argument("--rerun-linger", type=float, default=None, metavar="S",
+                          help="with --rerun web: serve S seconds after the run instead of until Ctrl-C")
+    simulate.set_defaults(view=simulation_view)
 
 
 def keep_serving(dashboard: Dashboard, seconds: float | None, say: Callable[[str], None] = print) -> None:

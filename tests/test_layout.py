@@ -2,8 +2,8 @@
 service -> core, fsm, estimators, drivers (the driver contract's payloads), pbd (its file suffixes),
 dashboard; estimators -> core, dashboard (its command line's --rerun); fsm -> core; drivers -> core; pbd -> core; dashboard -> core; nothing
 imports clients or service.
-The core's command line loads the other packages' subcommands (and etasl.fsm's ``simulate --fsm``)
-through entry points; the Lua front-end loads plug-in libraries (``require("pbd")``) the same way.
+The core's command line loads the other packages' subcommands (and etasl.fsm's ``simulate --fsm``,
+etasl.dashboard's ``simulate --rerun``) through entry points; the Lua front-end loads plug-in libraries (``require("pbd")``) the same way.
 etasl.pbd (etasl/pbd/) and etasl.dashboard (etasl/dashboard.py) live in the etasl folder but are
 plug-ins: the core names neither."""
 
@@ -25,8 +25,6 @@ ALLOWED = {"core": {"core"}, "fsm": {"core", "fsm"}, "estimators": {"core", "est
            "service": {"core", "fsm", "estimators", "service", "drivers", "pbd", "dashboard"},
            "clients": {"core", "clients", "dashboard"}, "drivers": {"core", "drivers"}, "pbd": {"core", "pbd"},
            "dashboard": {"core", "dashboard"}}
-#: Imports that are still to move behind an entry point (test_the_core_command_line_names_no_dashboard).
-TO_MOVE = {"etasl/cli.py imports etasl.dashboard"}
 
 
 def package_of(module: str) -> str | None:
@@ -72,14 +70,19 @@ def wrong_imports(folder: str) -> list[str]:
 
 @pytest.mark.parametrize("folder", sorted(FOLDERS))
 def test_imports_follow_the_dependency_direction(folder):
-    wrong = [w for w in wrong_imports(folder) if w not in TO_MOVE]
+    wrong = wrong_imports(folder)
     assert not wrong, "; ".join(wrong)
 
 
-@pytest.mark.xfail(strict=True, reason="simulate --rerun (etasl/cli.py) imports etasl.dashboard: it is to come "
-                                       "from the dashboard through an etasl.commands entry point, as --fsm does")
-def test_the_core_command_line_names_no_dashboard():
-    assert not [w for w in wrong_imports("etasl") if w in TO_MOVE]
+def test_simulate_rerun_comes_to_the_core_through_an_entry_point():
+    """``simulate --rerun`` is etasl.dashboard's, added as ``simulate --fsm`` is etasl.fsm's."""
+    commands = {e.name: e.value for e in metadata.entry_points(group="etasl.commands")}
+    assert commands["dashboard"] == "etasl.dashboard:add_simulate_rerun"
+    from etasl.cli import build_parser
+
+    simulate = build_parser()._subparsers._group_actions[0].choices["simulate"]
+    options = {o for action in simulate._actions for o in action.option_strings}
+    assert {"--rerun", "--robot", "--rerun-linger", "--fsm"} <= options
 
 
 def test_pbd_comes_to_the_core_through_entry_points():
