@@ -73,7 +73,7 @@ nav:
       - etasl.controller, etasl.sim: reference/controller.md
       - etasl.robot, etasl.collision: reference/robot.md
       - etasl.geometric, etasl.spline: reference/geometric.md
-      - etasl.document, etasl.errors: reference/document.md
+      - etasl.document, etasl.schema, etasl.table, etasl.errors: reference/document.md
       - etasl.solver.qp: reference/solver.md
       - etasl.lua: reference/lua.md
       - etasl.fsm: reference/fsm.md
