@@ -60,9 +60,10 @@ def _run_simulation(args: argparse.Namespace) -> int:
           + (f"; {coordination.summary()}" if coordination else ""))
     if trace.error:
         print(f"error: {trace.error}", file=sys.stderr)
+    code = 1 if trace.error else 0
     if view is not None:
-        view.finish(lambda line: print(line, flush=True))
-    return 1 if trace.error else 0
+        view.finish(code)
+    return code
 
 
 def _lua_options(args: argparse.Namespace):
