@@ -67,8 +67,8 @@ def message(text: str, data: Any, shape: Any, where: str = "", sep: str = ".") -
         return f"{shown}; valid: {', '.join(str(v) for v in typing.get_args(base))}"
     expected = re.fullmatch(r"Expected `([^`]*)`(.*?)(?:, got `[^`]*`)?", problem)
     if expected:
-        names = [t.strip() for t in expected[1].split("|")]
-        words = [_WORDS.get(t, t) for t in names if not (t == "int" and "float" in names)]  # a number covers both
+        kinds = [t.strip() for t in expected[1].split("|")]
+        words = [_WORDS.get(t, t) for t in kinds if not (t == "int" and "float" in kinds)]  # a number covers both
         words_text = words[0] if len(words) == 1 else f"{', '.join(words[:-1])} or {words[-1]}"
         low, high = bounds.get("ge"), bounds.get("le")
         if expected[2].strip() and low is not None and high is not None:
