@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Protocol
@@ -55,6 +54,16 @@ class SimulatedRobot:
             self.clamped += changed
         self.q = self.q + qdot * dt
         return self.q
+
+
+TEXT_COLUMNS = ("events", "fsm_state")  # the trace file's columns that are not numbers
+
+
+def read_trace(path: str | Path) -> dict[str, np.ndarray]:
+    """The numeric columns of a trace file that ``Trace.write_csv`` wrote (etasl.table: CSV or Parquet)."""
+    from .table import read_table
+
+    return read_table(path, skip=TEXT_COLUMNS).columns
 
 
 @dataclass
@@ -212,13 +221,3 @@ def _start(coordination, controller: TaskController, trace: Trace) -> Coordinati
     coordinator.start()
     trace.fsm_state = []
     return coordinator
-
-
-def print_progress(fraction: float) -> None:
-    """A one-line progress bar on stderr."""
-    width = 40
-    filled = int(width * fraction)
-    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {100 * fraction:5.1f}%")
-    if fraction >= 1.0:
-        sys.stderr.write("\n")
-    sys.stderr.flush()

@@ -15,11 +15,22 @@ import sys
 from typing import Any, Callable
 
 from ..context import Context
-from ..document import DocumentSection, check_fields, check_list
-from ..errors import SpecError
+from ..document import DocumentSection, Shape
+from ..errors import SerializationError, SpecError
 from ..expr import Double, Expr
+from ..schema import convert
 
-KEYS = ("trajectory", "model", "component", "start_time", "executed", "period", "probability")
+
+class _Supervision(Shape):
+    """One supervisor: the values are judged by supervise(...) and the model file's reader."""
+
+    trajectory: Any
+    model: Any
+    component: Any
+    start_time: Any
+    executed: list[Any]  # references of Double expressions
+    period: Any
+    probability: Any
 
 
 def supervisions(ctx: Context) -> list[Any]:
@@ -50,16 +61,14 @@ def read(data: Any, ctx: Context, expr: Callable[..., Expr], path: str) -> None:
     from .supervisor import supervise
     from .task import declared_trajectory
 
-    for k, item in enumerate(check_list(data, path)):
+    for k, d in enumerate(convert(data, list[_Supervision], path, SerializationError)):
         where = f"{path}[{k}]"
-        d = check_fields(item, where, KEYS)
-        executed: list[Any] = [expr(e, f"{where}.executed[{j}]", Double) for j, e in enumerate(check_list(d["executed"],
-                                                                                               f"{where}.executed"))]
+        executed: list[Any] = [expr(e, f"{where}.executed[{j}]", Double) for j, e in enumerate(d.executed)]
         try:
-            model = model_from_data(d["model"], f"{where}.model")
-            traj = declared_trajectory(ctx, _name(d["trajectory"]), model, _component(d["component"], model),
-                                       _number(d["start_time"], "start_time"))
-            supervise(ctx, traj, executed, _number(d["period"], "period"), _number(d["probability"], "probability"))
+            model = model_from_data(d.model, f"{where}.model")
+            traj = declared_trajectory(ctx, _name(d.trajectory), model, _component(d.component, model),
+                                       _number(d.start_time, "start_time"))
+            supervise(ctx, traj, executed, _number(d.period, "period"), _number(d.probability, "probability"))
         except SpecError as error:
             message = str(error)
             raise SpecError(message if message.startswith(where) else f"{where}: {message}") from None
