@@ -295,7 +295,7 @@ def test_sigterm_stops_the_service_cleanly_and_stores_where_it_was(tmp_path):
         with EtaslClient(client_network(port)) as c:
             c.upload_document("demo", positioning_context())
             c.activate("demo", "+global.going_to_pos1")
-            wait_for(lambda: c.status("demo")["tick"] > 10)
+            wait_for(lambda: c.status("demo").get("tick", 0) > 10)  # no tick yet while it starts
         process.send_signal(signal.SIGTERM)
         output, _ = process.communicate(timeout=30)
     assert process.returncode == 0

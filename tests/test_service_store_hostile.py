@@ -178,7 +178,13 @@ def worker_processes() -> int:
     """The worker processes this test process started (the services of these tests run in it)."""
     import psutil
 
-    return sum("etasl.service.worker" in " ".join(p.cmdline()) for p in psutil.Process().children())
+    def is_worker(process) -> bool:
+        try:
+            return "etasl.service.worker" in " ".join(process.cmdline())
+        except psutil.Error:  # gone, or a zombie of an earlier test not reaped yet
+            return False
+
+    return sum(is_worker(p) for p in psutil.Process().children())
 
 
 def test_on_a_full_disk_an_upload_is_refused_with_a_sentence_leaks_no_worker_and_keeps_the_old_version(
