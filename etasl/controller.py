@@ -7,6 +7,7 @@ integrates the feature variables and the time.
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -17,12 +18,13 @@ from .errors import ControllerError, SpecError
 from .expr.evaluate import expand_aux
 from .expr.types import Aux, Expr
 from .groups import ROOT
+from .inputs import input_components, input_limits, limit_of
 from .run import Run
 from .solver.diagnosis import explain_failure, numerical_fault
 from .solver.formulation import CompiledProblem, all_aux, compile_problem
 from .solver.layout import StateLayout, build_layout, initial_state
-from .solver.native import build_in_background
-from .solver.qp import make_backend
+from .solver.native import STEP_SOLVED, NativeBuild, NativeStep, build_in_background
+from .solver.qp import DaqpBackend, make_backend
 from .solver.velocity_qp import solve_velocities
 from .spec import Monitor, Spec
 
@@ -47,8 +49,6 @@ class ControllerSettings:
     input_limits: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        from .inputs import input_limits
-
         object.__setattr__(self, "input_limits", input_limits(self.input_limits, "controller setting input_limits"))
         for name in ("regularization", "init_duration", "init_sample_time", "init_convergence"):
             value = getattr(self, name)
@@ -79,6 +79,18 @@ class TickResult:
     message: str = ""
 
 
+_new = object.__new__
+_largest = np.maximum.reduce  # of |value| below: NaN propagates, so a NaN is never within a limit
+
+
+def _solved(qdot: np.ndarray, events: tuple[Event, ...]) -> TickResult:
+    """TickResult(qdot, events), made in a third of the time: a frozen dataclass's __init__ sets
+    each field through object.__setattr__."""
+    result = _new(TickResult)
+    result.__dict__.update(joint_velocities=qdot, events=events, ok=True, message="")
+    return result
+
+
 @dataclass(frozen=True)
 class InitializationResult:
     iterations: int
@@ -99,9 +111,12 @@ class TaskController:
         self.settings = settings or ControllerSettings()
         self.mu = self.settings.regularization or spec.get_solver_property("regularization", DEFAULT_REGULARIZATION)
         self.backend = make_backend(self.settings.backend)
+        # the native step solves with DAQP's own settings: only in place of a DAQP backend without any
+        self._native_qp = isinstance(self.backend, DaqpBackend) and not self.backend.settings
         self.run = Run.start(self.spec)
         self._initial_values = InitialValues(self.spec)
         self.layout: StateLayout = build_layout(spec, self._initial_values.aux)
+        self._initial_values.compile(self.layout)
         self.z = initial_state(spec, self.layout)
         self._problems: dict[frozenset[str], CompiledProblem] = {}
         self._routes: dict[int, tuple[np.ndarray | slice, ...]] = {}
@@ -113,10 +128,18 @@ class TaskController:
         self.compilations = 0
         self.initialization: InitializationResult | None = None
         self._started = False  # z holds the run's start times
+        self._steady = False  # _prepare has nothing to do while the active set stays (see tick)
+        self._step_dt = np.zeros(1)  # the dt the native steps integrate with
+        self._step_dt_value = 0.0
+        # where each start time an expression uses is in z (a CasADi name costs some 10 µs from Python)
+        self._start_slots = [(group, self.layout.index[symbol.sx.name()]) for group, symbol in self.spec.start_times.items()]
+        self._input_slots: dict[str, tuple] = {}  # channel name -> (channel, value and rate index in z, size, limit)
         self._last_problem: CompiledProblem | None = None
         self.robot_names = list(self.layout.robot)
         self.feature_names = list(self.layout.feature)
         self._robot_slice = slice(0, len(self.robot_names))
+        self._q = self.z[self._robot_slice]  # a view: set_joint_positions writes through it
+        self._ones = np.ones(len(self.robot_names))
         self._feature_index = np.array([self.layout.index[n] for n in self.feature_names], dtype=int)
         self._time_index = self.layout.index["time"]
         self.velocity_limits = np.array([spec.joint_limits[n].velocity if n in spec.joint_limits else math.inf
@@ -138,10 +161,12 @@ class TaskController:
         return self.z[self._robot_slice].copy()
 
     def set_joint_positions(self, q) -> None:
-        q = np.asarray(q, dtype=float).reshape(-1)
-        if q.size != len(self.robot_names) or not math.isfinite(q.sum()):
+        if type(q) is not np.ndarray or q.ndim != 1 or q.dtype != np.float64:
+            q = np.asarray(q, dtype=float).reshape(-1)
+        # q . 1 is the sum (a NaN or inf makes it not finite), at half the cost of q.sum()
+        if q.size != self._ones.size or not math.isfinite(q.dot(self._ones)):
             raise SpecError(f"joint positions: need {len(self.robot_names)} finite values, got {q.size}")
-        self.z[self._robot_slice] = q
+        self._q[:] = q
 
     def value_of(self, name: str) -> float:
         """The current value of a variable (robot, feature, time, uncertainty) by name."""
@@ -163,17 +188,34 @@ class TaskController:
         A number beyond the channel's limit (``limits``: channel name or ``"*"`` -> InputLimit, e.g. a
         service context's settings; else the settings' ``input_limits``) is a SpecError, and the
         channel keeps its previous value."""
-        from .inputs import input_components
-
-        channel = self.spec.inputs.get(name)
-        if channel is None:
-            raise SpecError(f"unknown input channel {name!r}; known: {', '.join(self.spec.inputs) or 'none'}")
+        slots = self._input_slots.get(name)
+        if slots is None:  # a CasADi element and its name cost some 10 µs from Python: once per channel
+            channel = self.spec.inputs.get(name)
+            if channel is None:
+                raise SpecError(f"unknown input channel {name!r}; known: {', '.join(self.spec.inputs) or 'none'}")
+            symbol = channel.symbols[0].name()
+            plain = channel.type_name not in ("Rotation", "Frame")  # numbers checked against the value limit
+            bound = limit_of(self.settings.input_limits, name)[0].value if plain else -1.0
+            slots = self._input_slots[name] = (channel, self.layout.index[symbol], self.layout.index[f"rate:{symbol}"],
+                                               channel.default.size, bound)
+        channel, first, rate_first, size, bound = slots
+        z = self.z
+        # the usual call, a float array (or a float) within the limit and no derivative, costs 2 µs
+        # here instead of 12 in input_components; anything else, a refusal too, goes there
+        if derivative is None and limits is None and bound > 0:
+            if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 1 and value.size == size:
+                if _largest(np.abs(value)) <= bound:
+                    z[first:first + size] = value
+                    z[rate_first:rate_first + size] = 0.0
+                    return
+            elif type(value) is float and size == 1 and abs(value) <= bound:
+                z[first] = value
+                z[rate_first] = 0.0
+                return
         values, rates = input_components(channel, value, derivative,
                                          self.settings.input_limits if limits is None else limits)
-        first = self.layout.index[channel.symbols[0].name()]
-        self.z[first:first + values.size] = values
-        rate_first = self.layout.index[f"rate:{channel.symbols[0].name()}"]
-        self.z[rate_first:rate_first + rates.size] = rates
+        z[first:first + values.size] = values
+        z[rate_first:rate_first + rates.size] = rates
 
     # --- groups and finishing (the run's) --------------------------------------------------------
     def activate_cmd(self, cmd: str) -> frozenset[str]:
@@ -220,20 +262,26 @@ class TaskController:
             monitors = [m for m in self.spec.monitors if m.group in active]
             columns = set(self.robot_names) | set(self.feature_names)
             problem = compile_problem(self.spec, self.layout, rows, monitors, list(self.spec.outputs.values()), columns,
-                                      self.mu, active=active)
+                                      self.mu, active=active, cse=not self.settings.native)
+            problem.use_state(self.z)
             self._routes[id(problem)] = self._velocity_routes(problem)
             self._problems[active] = problem
             self.compilations += 1
         return problem
 
     def _build_native(self, problem: CompiledProblem) -> None:
-        def done(function, error) -> None:
-            if function is not None:
-                problem.offer_native(function)
-            else:
+        """The problem's C build, in a background thread (kept in ``native_threads``); until it
+        arrives the controller ticks on the virtual machine."""
+        owner = weakref.ref(problem)  # a dropped controller does not wait for its builds
+
+        def done(build: NativeBuild | None, error: str | None) -> None:
+            target = owner()
+            if build is not None and target is not None:
+                target.offer_native(build)
+            elif error is not None:
                 self.native_errors.append(error)
 
-        self.native_threads.append(build_in_background(problem.function, done))
+        self.native_threads.append(build_in_background(problem.function, done, with_step=self._native_qp))
 
     def _velocity_routes(self, problem: CompiledProblem) -> tuple[np.ndarray | slice, ...]:
         """Indices sending each solution entry to the robot velocities or the feature states
@@ -249,10 +297,11 @@ class TaskController:
         problem = self.problem()
         if joined or not self._started:  # start times change only with an activation
             self._started = True
-            for group, symbol in self.spec.start_times.items():
-                self.z[self.layout.index[symbol.sx.name()]] = self.run.start_times.get(group, 0.0)
+            for group, index in self._start_slots:
+                self.z[index] = self.run.start_times.get(group, 0.0)
         self._initial_values.freeze(self.z, self.layout, self.run.active, joined)
         self._update_providers()
+        self._steady = not self.spec.providers and self._initial_values.settled
         return problem
 
     def _update_providers(self) -> None:
@@ -275,7 +324,11 @@ class TaskController:
         if not rows or not self.feature_names:
             return InitializationResult(0, True, 0.0)
         problem = compile_problem(self.spec, self.layout, rows, [], [], set(self.feature_names), self.mu,
-                                  active=self.run.active, all_soft=True)
+                                  active=self.run.active, all_soft=True, cse=False)
+        return self._iterate_initialization(problem)
+
+    def _iterate_initialization(self, problem: CompiledProblem) -> InitializationResult:
+        s = self.settings
         self._prepare(set(self.run.active))
         index = np.array([self.layout.index[c] for c in problem.columns], dtype=int)
         change, steps = math.inf, int(round(s.init_duration / s.init_sample_time))
@@ -308,28 +361,59 @@ class TaskController:
         run = self.run
         if run.halted is not None:
             return TickResult(np.zeros(len(self.robot_names)), (), False, run.halted)
-        run.clock = self.time
-        joined = run.take_joined()
-        if joined:
+        z = self.z
+        run.clock = float(z[self._time_index])
+        if run.joined:
+            joined = run.take_joined()
             self.reset_monitors(joined)
-        problem = self._prepare(joined)
-        problem.evaluate(self.z)
+            problem = self._prepare(joined)
+        elif self._steady and self._current_version == run.version:
+            problem = self._current  # nothing joined, no provider, every initial value frozen
+        else:
+            problem = self._prepare()
         self._last_problem = problem
-        fault = numerical_fault(problem)
-        if fault is not None:
+        if problem.pending:
+            problem.take_native()
+        step = problem.step if self._native_qp else None
+        if step is not None:
+            if step.qdot is None:
+                self._route(problem, step)
+            if dt != self._step_dt_value:
+                self._step_dt[0] = self._step_dt_value = dt
+            if step.step() == STEP_SOLVED:  # QP data, checks, DAQP, q̇ and integration in one C call
+                run.error = None
+                events = ()
+                if problem.monitors:  # events carry the tick's start time: the step left time alone
+                    events = tuple(self._check_monitors(problem))
+                    z[self._time_index] += dt
+                run.clock = float(z[self._time_index])
+                return _solved(step.qdot.copy(), events)
+        # the Python path; after a native step that did not solve it also finds the message
+        problem.evaluate(z)
+        if problem.may_fault and (fault := numerical_fault(problem)) is not None:
             return self._fail(f"{fault} at t = {self.time:.4f} s")
         solution = solve_velocities(problem, self.backend)
         if not solution.result.ok:
-            return self._fail(explain_failure(problem, solution, self.layout, self.spec, self.z, self.time))
+            return self._fail(explain_failure(problem, solution, self.layout, self.spec, z, self.time))
+        velocities = solution.velocities
         run.error = None
-        events = self._check_monitors(problem)
+        events = tuple(self._check_monitors(problem)) if problem.monitors else ()
         robot_columns, robot_positions, feature_columns, feature_positions = self._routes[id(problem)]
-        qdot = np.zeros(len(self.robot_names))
-        qdot[robot_positions] = solution.velocities[robot_columns]
-        self.z[feature_positions] += solution.velocities[feature_columns] * dt
-        self.z[self._time_index] += dt
-        run.clock = self.time
-        return TickResult(qdot, tuple(events))
+        if type(robot_positions) is slice and robot_positions == self._robot_slice:  # every joint a column, in order
+            qdot = velocities[robot_columns].copy()
+        else:
+            qdot = np.zeros(len(self.robot_names))
+            qdot[robot_positions] = velocities[robot_columns]
+        if self.feature_names:
+            z[feature_positions] += velocities[feature_columns] * dt
+        z[self._time_index] += dt
+        run.clock = float(z[self._time_index])
+        return _solved(qdot, events)
+
+    def _route(self, problem: CompiledProblem, step) -> None:
+        routes = [np.arange(r.start, r.stop) if isinstance(r, slice) else r for r in self._routes[id(problem)]]
+        time_index = -1 if problem.monitors else self._time_index  # see tick
+        step.route(len(self.robot_names), *routes, self.z, time_index, self._step_dt)
 
     def halt(self, reason: str) -> TickResult:
         """Stops the task safely (e.g. a coordinating statechart failed): from now on every tick
@@ -400,6 +484,19 @@ class InitialValues:
         self._frozen: set[int] = set()
         self._functions: dict[int, ca.Function] = {}
 
+    def compile(self, layout: StateLayout) -> None:
+        """Each node's definition as a function of z, built with the controller rather than at the
+        first tick."""
+        for aux in self.aux:
+            constants = tuple(a for a in aux.definition.aux if a.kind == "constant")
+            definition = expand_aux(ca.vec(aux.definition.sx), constants)
+            self._functions[aux.order] = ca.Function("initial", [layout.z], [ca.densify(definition)])
+
+    @property
+    def settled(self) -> bool:
+        """Every node frozen: only a group joining changes one now."""
+        return len(self._frozen) == len(self.aux)
+
     def freeze(self, z: np.ndarray, layout: StateLayout, active: frozenset[str], joined: set[str]) -> None:
         if not joined and len(self._frozen) == len(self.aux):
             return  # the usual tick: nothing joined, nothing waits for its first value
@@ -410,12 +507,7 @@ class InitialValues:
                 self._freeze(aux, z, layout)
 
     def _freeze(self, aux: Aux, z: np.ndarray, layout: StateLayout) -> None:
-        function = self._functions.get(aux.order)
-        if function is None:
-            constants = tuple(a for a in aux.definition.aux if a.kind == "constant")
-            definition = expand_aux(ca.vec(aux.definition.sx), constants)
-            function = self._functions[aux.order] = ca.Function("initial", [layout.z], [ca.densify(definition)])
-        value = np.array(function(z)).reshape(-1)
+        value = np.array(self._functions[aux.order](z)).reshape(-1)
         first = layout.frozen[aux.symbol.name() if aux.symbol.numel() == 1 else aux.symbol[0].name()]
         z[first:first + value.size] = value
         self._frozen.add(aux.order)

@@ -14,6 +14,7 @@ Folding soft equalities leaves slack variables only for soft inequalities, so th
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass
 
@@ -21,10 +22,12 @@ import casadi as ca
 import numpy as np
 
 from ..constraints import ScalarConstraint
+from ..controllers import Controller
 from ..spec import Monitor, Spec
 from ..expr.evaluate import expand_aux, variable_symbols
 from ..expr.types import Aux, Expr, merge_aux
 from .layout import StateLayout, refuse_uncertainty_features
+from .native import NativeBuild, NativeStep
 
 
 @dataclass(frozen=True)
@@ -58,10 +61,15 @@ class CompiledProblem:
         self.monitors = monitors
         self.rows = rows  # in QP order: hard, soft equality, soft inequality (for error reports)
         self.weighed = weighed  # the rows whose weight is an expression, checked each tick (row_weights)
+        self.may_fault = bool(weighed or monitors)  # else numerical_fault has nothing to look at
         self.z = np.zeros(function.size1_in(0))
         self.out = np.zeros(function.size1_out(0))
-        self._pending: ca.Function | None = None
+        self.x = np.zeros(self.n_variables)  # the native step's solution
+        self.step: NativeStep | None = None  # set when a native build with etasl_step is taken
+        self._pending: NativeBuild | None = None
+        self.pending = False  # a build was offered and is not taken yet
         self.native = False
+        self._offsets: dict[str, int] = {}
         self._bind(function)
         self._make_views(output_sizes)
 
@@ -70,10 +78,40 @@ class CompiledProblem:
         self._buffer.set_arg(0, memoryview(self.z))
         self._buffer.set_res(0, memoryview(self.out))
 
-    def offer_native(self, function: ca.Function) -> None:
+    def use_state(self, z: np.ndarray) -> None:
+        """Reads the state from ``z`` itself (the controller's state vector, float64, contiguous) instead
+        of a copy: ``evaluate(z)`` and the native step then copy nothing."""
+        if z.shape != self.z.shape or z.dtype != np.float64 or not z.flags.c_contiguous:
+            raise ValueError(f"state of shape {z.shape}, expected a contiguous float64 array of {self.z.shape}")
+        self.z = z
+        self._bind(self.function)
+        if self.step is not None:
+            self.step = self._bound_step(self.step.library)
+
+    def offer_native(self, build: NativeBuild | ca.Function) -> None:
         """Takes a native build of the same function; it is used from the next evaluation on
-        (it may arrive from another thread, so the swap happens in evaluate)."""
-        self._pending = function
+        (it may arrive from another thread, so the swap happens in ``take_native``)."""
+        self._pending = build if isinstance(build, NativeBuild) else NativeBuild(build)
+        self.pending = True
+
+    def take_native(self) -> None:
+        """Swaps in an offered native build (on the thread that evaluates); with its library, the
+        native step is bound to this problem's buffers."""
+        self.pending = False  # before the swap: an offer arriving meanwhile is taken next time
+        build, self._pending = self._pending, None
+        if build is None:
+            return
+        self.function, self.native = build.function, True
+        self._bind(self.function)
+        if build.library is not None and self.n_variables:
+            self.step = self._bound_step(build.library)
+
+    def _bound_step(self, library: ctypes.CDLL) -> NativeStep:
+        o = self._offsets
+        sizes = (len(self.columns), self.ineq.size, self.hard.size, len(self.monitors), len(self.weighed))
+        offsets = tuple(o[k] for k in ("_h_velocity", "_slack_weights", "g", "_row_jacobian", "lower", "upper",
+                                       "monitor_values", "row_weights"))
+        return NativeStep(library, self.z, self.out, self.H, self.A, self.x, sizes, offsets)
 
     @property
     def n_variables(self) -> int:
@@ -94,6 +132,7 @@ class CompiledProblem:
         for name, shape in shapes:
             size = math.prod(shape)
             setattr(self, name, self.out[offset:offset + size].reshape(shape))  # row-major: what DAQP takes
+            self._offsets[name] = offset
             offset += size
         if mi == 0:
             self.H, self.A = self._h_velocity, self._row_jacobian
@@ -102,10 +141,10 @@ class CompiledProblem:
         self.A[self.hard.size:, n:] = np.eye(mi)  # each soft inequality row has its own slack
 
     def evaluate(self, z: np.ndarray) -> None:
-        if self._pending is not None:
-            self.function, self._pending, self.native = self._pending, None, True
-            self._bind(self.function)
-        self.z[:] = z
+        if self.pending:
+            self.take_native()
+        if z is not self.z:
+            self.z[:] = z
         self._call()
         if self.ineq.size:
             n = len(self.columns)
@@ -116,16 +155,14 @@ class CompiledProblem:
 
 def _decision_columns(rows: list[ScalarConstraint], layout: StateLayout, allowed: set[str]) -> list[str]:
     """The variables that appear in the rows' models (derivatives through make_constant are zero)."""
-    used: set[str] = set()
-    for row in rows:
-        used |= {s.name() for s in variable_symbols(row.model.sx)}
+    used = {s.name() for s in variable_symbols(ca.vertcat(*(r.model.sx for r in rows)))} if rows else set()
     ordered = layout.robot + layout.feature
     return [name for name in ordered if name in used and name in allowed]
 
 
 def compile_problem(spec: Spec, layout: StateLayout, rows: list[ScalarConstraint], monitors: list[Monitor],
                     outputs: list[Expr], columns_from: set[str], regularization: float,
-                    active: frozenset[str] = frozenset(), all_soft: bool = False) -> CompiledProblem:
+                    active: frozenset[str] = frozenset(), all_soft: bool = False, cse: bool = True) -> CompiledProblem:
     """Builds the one CasADi function that gives all QP data, monitor values and outputs of a tick.
 
     ``regularization`` is mu of the objective (see the module docstring): H and g are outputs of
@@ -136,11 +173,16 @@ def compile_problem(spec: Spec, layout: StateLayout, rows: list[ScalarConstraint
     ``all_soft`` makes every row soft (initialization treats priority-0 rows as soft).
     make_constant nodes are expanded after differentiation; initial_value nodes stay symbols of z
     (the controller freezes their values).
+
+    ``cse``: the function's common subexpressions are merged: a quarter fewer operations for the
+    demonstrator's virtual machine, and three quarters of the compile time. A problem that goes
+    native soon can do without: the C compiler merges them itself.
     """
-    used = set()
-    for e in [r.model for r in rows] + [r.meas for r in rows] + [m.expr for m in monitors] + outputs:
-        used |= e.dependencies()
-    refuse_uncertainty_features(spec, used, "the task specification")
+    if spec.variables_of("uncertaintyfeature"):  # else there is nothing to refuse
+        used = set()
+        for e in [r.model for r in rows] + [r.meas for r in rows] + [m.expr for m in monitors] + outputs:
+            used |= e.dependencies()
+        refuse_uncertainty_features(spec, used, "the task specification")
     columns = _decision_columns(rows, layout, columns_from)
     x = ca.vertcat(*(spec.variables[c].symbol for c in columns)) if columns else ca.SX(0, 1)
     w, wdot = layout.timed_symbols()
@@ -152,13 +194,7 @@ def compile_problem(spec: Spec, layout: StateLayout, rows: list[ScalarConstraint
         blocks[kind].append(row)
 
     def stacked(kind: str):
-        data = [_row_data(r, x, w, wdot) for r in blocks[kind]]
-        n = len(columns)
-        jac = ca.vertcat(*(d[0] for d in data)) if data else ca.SX(0, n)
-        low = ca.vertcat(*(d[1] for d in data)) if data else ca.SX(0, 1)
-        high = ca.vertcat(*(d[2] for d in data)) if data else ca.SX(0, 1)
-        weight = ca.vertcat(*(d[3] for d in data)) if data else ca.SX(0, 1)
-        return jac, low, high, weight
+        return _rows_data(blocks[kind], x, w, wdot)
 
     var_weight = ca.vertcat(*(spec.variables[c].weight.sx for c in columns)) if columns else ca.SX(0, 1)
     h_jac, h_low, h_high, _ = stacked("hard")
@@ -182,24 +218,50 @@ def compile_problem(spec: Spec, layout: StateLayout, rows: list[ScalarConstraint
 
     constants = tuple(a for a in all_aux(rows, monitors, outputs) if a.kind == "constant")
     flat = expand_aux(ca.densify(flat), constants)
-    function = ca.Function("qp_data", [layout.z], [ca.densify(flat)], {"cse": True})
+    flat = ca.densify(flat)
+    function = ca.Function("qp_data", [layout.z], [flat], {"cse": cse})
     names = {k: RowBlock(tuple(r.full_name for r in blocks[k])) for k in blocks}
     sizes = [o.sx.numel() for o in outputs]
     return CompiledProblem(function, columns, names, monitors, sizes, tuple(ordered),
                            tuple(r.full_name for r in weighed))
 
 
-def _row_data(row: ScalarConstraint, x: ca.SX, w: ca.SX, wdot: ca.SX):
-    """A row's Jacobian, its bounds on d(model)/dt from the controllers, and its weight."""
-    model = row.model.sx
-    jac = ca.jacobian(model, x) if x.numel() else ca.SX(1, 0)
+def _rows_data(rows: list[ScalarConstraint], x: ca.SX, w: ca.SX, wdot: ca.SX):
+    """The rows' Jacobian, their bounds on d(model)/dt from the controllers, and their weights.
+
+    Each CasADi operation called from Python costs some 10 µs whatever its size, so the rows are
+    treated as vectors: one time derivative, one bound per side and controller kind (the
+    controllers' bounds are element-wise). Not the Jacobian: CasADi's Jacobian of the stacked rows
+    is a graph with 70 % more operations than the rows' Jacobians stacked (the demonstrator)."""
+    m, n = len(rows), x.numel()
+    if not rows:
+        return ca.SX(0, n), ca.SX(0, 1), ca.SX(0, 1), ca.SX(0, 1)
+    model = ca.vertcat(*(r.model.sx for r in rows))
+    jac = ca.vertcat(*(ca.jacobian(r.model.sx, x) for r in rows)) if n else ca.SX(m, 0)
     feedforward = -ca.jtimes(model, w, wdot)
-    meas = row.meas.sx
-    low = (-ca.inf if math.isinf(row.target_lower)
-           else row.controller_lower.bound(row.target_lower - meas, feedforward))
-    high = (ca.inf if math.isinf(row.target_upper)
-            else row.controller_upper.bound(row.target_upper - meas, feedforward))
-    return jac, low, high, row.weight.sx
+    meas = ca.vertcat(*(r.meas.sx for r in rows))
+    sides = []
+    for side in ("lower", "upper"):
+        bound = ca.SX(np.full((m, 1), -np.inf if side == "lower" else np.inf))
+        groups: dict[str, list[int]] = {}
+        for i, row in enumerate(rows):
+            if not math.isinf(getattr(row, f"target_{side}")):
+                groups.setdefault(getattr(row, f"controller_{side}").kind, []).append(i)
+        for kind, index in groups.items():
+            controllers = [getattr(rows[i], f"controller_{side}") for i in index]
+            params = {name: _Stacked(ca.vertcat(*(c.params[name].sx for c in controllers)))
+                      for name in controllers[0].params}
+            targets = ca.DM([getattr(rows[i], f"target_{side}") for i in index])
+            bound[index] = Controller(kind, params).bound(targets - meas[index], feedforward[index])
+        sides.append(bound)
+    return jac, sides[0], sides[1], ca.vertcat(*(r.weight.sx for r in rows))
+
+
+@dataclass(frozen=True)
+class _Stacked:
+    """The parameters of several rows' controllers, one per row (what Controller.bound reads)."""
+
+    sx: ca.SX
 
 
 def row_report(rows: tuple[ScalarConstraint, ...], layout: StateLayout, columns: list[str], spec: Spec) -> ca.Function:
@@ -207,11 +269,8 @@ def row_report(rows: tuple[ScalarConstraint, ...], layout: StateLayout, columns:
     report names rows by (built only when a tick fails)."""
     x = ca.vertcat(*(spec.variables[c].symbol for c in columns)) if columns else ca.SX(0, 1)
     w, wdot = layout.timed_symbols()
-    lines = []
-    for row in rows:
-        jac, low, high, weight = _row_data(row, x, w, wdot)
-        lines.append(ca.horzcat(low, high, weight, ca.reshape(jac, 1, len(columns))))
-    table = ca.vertcat(*lines) if lines else ca.SX(0, 3 + len(columns))
+    jac, low, high, weight = _rows_data(list(rows), x, w, wdot)
+    table = ca.horzcat(low, high, weight, jac) if rows else ca.SX(0, 3 + len(columns))
     constants = tuple(a for a in all_aux(list(rows), [], []) if a.kind == "constant")
     return ca.Function("row_report", [layout.z], [ca.densify(expand_aux(ca.densify(table), constants))])
 
@@ -235,23 +294,36 @@ def all_aux(rows, monitors, outputs) -> tuple[Aux, ...]:
 
 def _simple_bounds(spec: Spec, columns: list[str], active: frozenset[str]) -> tuple[ca.SX, ca.SX]:
     """Bounds on each decision variable's velocity: the intersection of the active box constraints
-    and, for robot joints, of their limits (see ``etasl.spec.JointLimit``)."""
+    and, for robot joints, of their limits (see ``etasl.spec.JointLimit``); built as vectors (see
+    ``_rows_data``)."""
+    if not columns:
+        return ca.SX(0, 1), ca.SX(0, 1)
     lower, upper = np.full(len(columns), -np.inf), np.full(len(columns), np.inf)
     position = {name: i for i, name in enumerate(columns)}
     for box in spec.boxes:
         if box.group in active and box.var_name in position:
             i = position[box.var_name]
             lower[i], upper[i] = max(lower[i], box.lower), min(upper[i], box.upper)
-    low, high = [ca.SX(v) for v in lower], [ca.SX(v) for v in upper]
-    for name, limit in spec.joint_limits.items():
-        if name in position:
-            i, q, v = position[name], spec.variables[name].symbol, limit.velocity
-            low[i] = ca.fmax(low[i], _clamp(limit.K * (limit.lower - q), v) if math.isfinite(limit.lower) else -v)
-            high[i] = ca.fmin(high[i], _clamp(limit.K * (limit.upper - q), v) if math.isfinite(limit.upper) else v)
-    if not columns:
-        return ca.SX(0, 1), ca.SX(0, 1)
-    return ca.vertcat(*low), ca.vertcat(*high)
-
-
-def _clamp(value: ca.SX, bound: float) -> ca.SX:
-    return value if math.isinf(bound) else ca.fmin(bound, ca.fmax(-bound, value))
+    low, high = ca.SX(lower), ca.SX(upper)
+    limited = [(position[name], limit) for name, limit in spec.joint_limits.items() if name in position]
+    for side, bounds, combine in (("lower", low, ca.fmax), ("upper", high, ca.fmin)):
+        # per joint: velocity -v (+v) where the position is unlimited on this side, else
+        # K (limit - q), clamped to ±v where v is finite
+        sign = -1.0 if side == "lower" else 1.0
+        constant = [(i, sign * l.velocity) for i, l in limited if not math.isfinite(getattr(l, side))]
+        clamped = [(i, l) for i, l in limited if math.isfinite(getattr(l, side)) and math.isfinite(l.velocity)]
+        free = [(i, l) for i, l in limited if math.isfinite(getattr(l, side)) and not math.isfinite(l.velocity)]
+        if constant:
+            index = [i for i, _ in constant]
+            bounds[index] = combine(bounds[index], ca.DM([v for _, v in constant]))
+        for group, clamp in ((clamped, True), (free, False)):
+            if not group:
+                continue
+            index = [i for i, _ in group]
+            q = ca.vertcat(*(spec.variables[columns[i]].symbol for i in index))
+            value = ca.DM([l.K for _, l in group]) * (ca.DM([getattr(l, side) for _, l in group]) - q)
+            if clamp:
+                v = ca.DM([l.velocity for _, l in group])
+                value = ca.fmin(v, ca.fmax(-v, value))
+            bounds[index] = combine(bounds[index], value)
+    return low, high

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import abc
 import enum
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -233,12 +234,18 @@ class DaqpBackend(QPBackend):
         self._settings = dict(settings)
         self.reset()
 
+    @property
+    def settings(self) -> dict[str, Any]:
+        """The settings given to the constructor (DAQP's defaults for the others)."""
+        return dict(self._settings)
+
     def reset(self) -> None:
         self._model: daqp.Model | None = None
         # The problem last handed to DAQP; also keeps its arrays alive.
         self._last: _Problem | None = None
         self._fast_dims: tuple[int, int] | None = None
-        self._fast_equality: np.ndarray | None = None
+        self._fast_pattern: bytes | None = None  # the equality rows DAQP was set up with
+        self._fast_arrays: tuple[np.ndarray, ...] | None = None  # A and bounds DAQP reads itself
 
     def _solve(self, p: _Problem) -> QPResult:
         last = self._last
@@ -262,26 +269,33 @@ class DaqpBackend(QPBackend):
     def solve_stacked(self, H: np.ndarray, g: np.ndarray, A: np.ndarray,
                       lower: np.ndarray, upper: np.ndarray) -> QPResult:
         n, m = g.shape[0], A.shape[0]
-        if not math.isfinite(H.sum() + g.sum() + A.sum()) or math.isnan(np.minimum(lower, upper).sum()):
+        if not math.isfinite(_sum(H, None) + _sum(g) + _sum(A, None)) or math.isnan(_sum(np.minimum(lower, upper))):
             return self._failure(n, QPStatus.FAILED, 0, "non-finite entries in the QP data")
-        equality = lower[n:] == upper[n:]
-        same_pattern = self._fast_equality is not None and equality.tobytes() == self._fast_equality.tobytes()
-        if self._model is None or self._fast_dims != (n, m) or not same_pattern:
+        pattern = (lower[n:] == upper[n:]).tobytes()
+        model = self._model
+        if model is None or self._fast_dims != (n, m) or pattern != self._fast_pattern:
             self.reset()
-            self._model = daqp.Model()
-            self._model.settings = self._settings
+            model = self._model = daqp.Model()
+            model.settings = self._settings
             sense = np.zeros(n + m, dtype=np.intc)
-            sense[n:][equality] = self._EQUALITY
-            exitflag, _ = self._model.setup(H, g, A, upper, lower, sense)
-            self._fast_dims, self._fast_equality, self._last = (n, m), equality, None
+            sense[n:][lower[n:] == upper[n:]] = self._EQUALITY
+            exitflag, _ = model.setup(H, g, A, upper, lower, sense)
+            self._fast_dims, self._fast_pattern, self._last = (n, m), pattern, None
+            self._fast_arrays = (A, lower, upper) if _daqp_keeps(A, lower, upper) else None
+        elif (arrays := self._fast_arrays) is not None and A is arrays[0] and lower is arrays[1] and upper is arrays[2]:
+            # DAQP's problem points into these very arrays (set up with them, contiguous float64),
+            # refreshed in place by the caller; a new H (and f) makes DAQP read A and the bounds
+            # again: passing only H and f saves the binding's conversions of the other three.
+            exitflag = model.update(H=H, f=g)
         else:
-            exitflag = self._model.update(H=H, f=g, A=A if m else None, bupper=upper, blower=lower)
+            exitflag = model.update(H=H, f=g, A=A if m else None, bupper=upper, blower=lower)
+            self._fast_arrays = (A, lower, upper) if _daqp_keeps(A, lower, upper) else None
         if exitflag < 0:
             return self._failure(n, QPStatus.FAILED, 0, f"daqp setup/update exit flag {exitflag}")
-        x, _, exitflag, info = self._model.solve()
+        x, _, exitflag, info = model.solve()
         if exitflag > 0:
-            if math.isfinite(x.sum()):  # x is a fresh float64 array from DAQP
-                return QPResult(x, QPStatus.SOLVED, int(info["iterations"]))
+            if math.isfinite(_sum(x)):  # x is a fresh float64 array from DAQP
+                return _solved(x, info["iterations"])
             return self._failure(n, QPStatus.FAILED, int(info["iterations"]), "daqp returned a non-finite solution")
         status = QPStatus.INFEASIBLE if exitflag == -1 else QPStatus.FAILED
         return self._failure(n, status, int(info["iterations"]),
@@ -312,6 +326,37 @@ class DaqpBackend(QPBackend):
         if not _same(p.equality, last.equality):
             changes["sense"] = self._sense(p)
         return self._model.update(**changes)
+
+
+def _daqp_keeps(*arrays: np.ndarray) -> bool:
+    """Whether DAQP's binding keeps pointers to these arrays themselves (it copies others)."""
+    return _daqp_reads_in_place() and all(a.dtype == np.float64 and a.flags.c_contiguous for a in arrays)
+
+
+@functools.cache
+def _daqp_reads_in_place() -> bool:
+    """Whether this daqp binding reads A and the bounds from the arrays it was set up with (daqp
+    0.11 keeps them): a row bound changed in place must move the solution after update(H, f)."""
+    H, f, A = np.eye(2), np.array([-1.0, -1.0]), np.array([[1.0, 1.0]])
+    upper, lower = np.array([10.0, 10.0, 1.0]), np.array([-10.0, -10.0, -1.0])
+    model = daqp.Model()
+    model.setup(H, f, A, upper, lower, np.zeros(3, dtype=np.intc))
+    model.solve()
+    upper[2] = 0.5
+    model.update(H=H, f=f)
+    x, _, exitflag, _ = model.solve()
+    return exitflag > 0 and abs(x[0] + x[1] - 0.5) < 1e-9
+
+
+_new = object.__new__
+_sum = np.add.reduce  # ndarray.sum without its Python wrapper; axis None sums a matrix whole
+
+
+def _solved(x: np.ndarray, iterations: int) -> QPResult:
+    """QPResult(x, SOLVED, iterations) without the frozen dataclass's per-field object.__setattr__."""
+    result = _new(QPResult)
+    result.__dict__.update(x=x, status=QPStatus.SOLVED, iterations=iterations, message="")
+    return result
 
 
 def _same(a: np.ndarray, b: np.ndarray) -> bool:

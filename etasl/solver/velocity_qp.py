@@ -25,8 +25,13 @@ def solve_velocities(p: CompiledProblem, backend: QPBackend) -> VelocitySolution
     result = backend.solve_stacked(p.H, p.g, p.A, p.lower, p.upper)
     n = len(p.columns)
     if result.ok:
-        return VelocitySolution(result.x[:n], result)
+        solution = _new(VelocitySolution)  # as VelocitySolution(x, result), without the frozen __init__
+        solution.__dict__.update(velocities=result.x[:n], result=result, conflicting=())
+        return solution
     return VelocitySolution(np.zeros(n), result, _conflicting_rows(p))
+
+
+_new = object.__new__
 
 
 def _conflicting_rows(p: CompiledProblem) -> tuple[str, ...]:

@@ -1,0 +1,141 @@
+"""The native step (one C call: QP data, checks, DAQP) gives the Python path's solution.
+
+Each tick's QP, as the native step left it in the problem's buffers, is solved again by PIQP (an
+interior-point solver, independent of DAQP's active sets: the native solution is feasible and its
+cost is PIQP's; the solutions themselves may differ by 1e-2 along the directions only the
+regularization of 1e-4 weighs) and by the daqp package (the same solution); a controller on the
+Python path, given the native one's state before each tick, gives the same joint velocities. Several controllers and
+problems are alive at once, and the group switches go back and forth between sets seen before.
+"""
+
+from __future__ import annotations
+
+import gc
+
+import numpy as np
+import pytest
+import qpsolvers
+
+from etasl.controller import ControllerSettings, TaskController
+from etasl.solver.native import compiler, daqp_c_library
+from etasl.specfile import load_spec_files
+
+pytestmark = pytest.mark.skipif(compiler() is None or daqp_c_library() is None,
+                                reason="needs a C compiler and DAQP's C library in CasADi's wheel")
+
+DT = 0.01
+DEMONSTRATOR = "examples/bimanual/bimanual.py"
+POSITIONING = "examples/fsm/positioning.py"
+SWITCHES = ("+going_to_pos1", "-going_to_pos1 +going_to_pos2", "-going_to_pos2 +going_to_neutral",
+            "-going_to_neutral +going_to_pos1")
+
+
+def native_controller(spec: str) -> TaskController:
+    return TaskController(load_spec_files([spec]), ControllerSettings(native=True))
+
+
+def wait_for_native(controller: TaskController) -> None:
+    """The active set's native step is built and taken (the next tick runs it)."""
+    controller.problem()
+    for thread in controller.native_threads:
+        thread.join()
+    assert controller.native_errors == []
+    problem = controller.problem()
+    problem.take_native()
+    assert problem.step is not None
+
+
+def qp_of(controller: TaskController) -> tuple[np.ndarray, ...]:
+    """The QP the last native step solved (its data are still in the buffers), as qpsolvers takes it."""
+    p = controller.problem()
+    nx = p.n_variables
+    lower, upper = p.lower[nx:], p.upper[nx:]
+    equal = lower == upper
+    above, below = ~equal & np.isfinite(upper), ~equal & np.isfinite(lower)
+    G, h = np.vstack([p.A[above], -p.A[below]]), np.concatenate([upper[above], -lower[below]])
+    return p.H, p.g, G, h, p.A[equal], upper[equal], p.lower[:nx], p.upper[:nx]
+
+
+def cost_and_violation(qp: tuple[np.ndarray, ...], x: np.ndarray) -> tuple[float, float]:
+    H, g, G, h, A, b, lb, ub = qp
+    violation = max(np.max(G @ x - h, initial=0), np.max(np.abs(A @ x - b), initial=0),
+                    np.max(lb - x, initial=0), np.max(x - ub, initial=0))
+    return float(0.5 * x @ H @ x + g @ x), float(violation)
+
+
+def compare_with_oracles(controller: TaskController) -> tuple[float, float]:
+    """(the native cost above PIQP's, relative; |native x - daqp's x|); asserts feasibility."""
+    qp, x = qp_of(controller), controller.problem().x
+    empty = lambda a: a if a.size else None  # noqa: E731
+    arguments = [empty(a) for a in qp]
+    piqp = qpsolvers.solve_qp(*arguments, solver="piqp", eps_abs=1e-10, eps_rel=1e-10)
+    daqp = qpsolvers.solve_qp(*arguments, solver="daqp")
+    assert piqp is not None and daqp is not None
+    cost, violation = cost_and_violation(qp, x)
+    piqp_cost, _ = cost_and_violation(qp, piqp)
+    assert violation < 1e-7
+    return (cost - piqp_cost) / max(1.0, abs(piqp_cost)), float(np.abs(x - daqp).max())
+
+
+class Pair:
+    """A native controller and a Python-path one that starts each tick from the native one's state."""
+
+    def __init__(self, spec: str):
+        self.native = native_controller(spec)
+        self.python = TaskController(load_spec_files([spec]), ControllerSettings(native=False))
+        self.worst_piqp = self.worst_daqp = self.worst_python = 0.0
+
+    def activate(self, cmd: str) -> None:
+        self.native.activate_cmd(cmd)
+        self.python.activate_cmd(cmd)
+        wait_for_native(self.native)
+
+    def tick(self) -> None:
+        self.python.z[:] = self.native.z
+        native, python = self.native.tick(DT), self.python.tick(DT)
+        assert native.ok and python.ok, (native.message, python.message)
+        assert self.native.problem().native
+        above_piqp, from_daqp = compare_with_oracles(self.native)
+        self.worst_piqp, self.worst_daqp = max(self.worst_piqp, above_piqp), max(self.worst_daqp, from_daqp)
+        self.worst_python = max(self.worst_python, np.abs(native.joint_velocities - python.joint_velocities).max())
+        np.testing.assert_allclose(self.native.z, self.python.z, atol=1e-8)  # features and time integrated alike
+        self.native.set_joint_positions(self.native.joint_positions + native.joint_velocities * DT)
+
+    def agree(self) -> bool:
+        return self.worst_piqp < 1e-7 and self.worst_daqp < 1e-6 and self.worst_python < 1e-6
+
+
+def test_the_native_step_solves_the_demonstrator_as_piqp_and_the_python_path_do():
+    pair = Pair(DEMONSTRATOR)
+    wait_for_native(pair.native)
+    for _ in range(300):
+        pair.tick()
+    assert pair.agree(), (pair.worst_piqp, pair.worst_daqp, pair.worst_python)
+
+
+def test_several_controllers_and_problems_keep_their_own_native_state_across_group_switches():
+    demonstrator, first, second = Pair(DEMONSTRATOR), Pair(POSITIONING), Pair(POSITIONING)
+    wait_for_native(demonstrator.native)
+    for cmd in SWITCHES:  # every set of both positioning controllers built, alive at once
+        first.activate(cmd)
+        second.activate(cmd)
+        for _ in range(20):
+            for pair in (demonstrator, first, second):
+                pair.tick()
+        gc.collect()  # builds and steps of other sets stay valid when garbage is collected
+    pairs = (demonstrator, first, second)
+    assert all(pair.agree() for pair in pairs), [(p.worst_piqp, p.worst_daqp, p.worst_python) for p in pairs]
+    assert len({id(p.step) for p in first.native._problems.values()}) == len(first.native._problems)
+
+
+def test_a_dropped_controller_frees_its_native_steps_and_the_others_go_on():
+    kept, dropped = Pair(POSITIONING), native_controller(POSITIONING)
+    kept.activate("+going_to_pos1")
+    dropped.activate_cmd("+going_to_pos1")
+    wait_for_native(dropped)
+    dropped.tick(DT)
+    del dropped
+    gc.collect()
+    for _ in range(50):
+        kept.tick()
+    assert kept.agree()
