@@ -291,7 +291,7 @@ class TaskController:
         columns = np.arange(len(problem.columns))
         return tuple(_as_slice(a) for a in (columns[robot], positions[robot], columns[~robot], positions[~robot]))
 
-    def _prepare(self, joined: set[str] = frozenset()) -> CompiledProblem:
+    def _prepare(self, joined: set[str] | frozenset[str] = frozenset()) -> CompiledProblem:
         """The active set's problem, with z holding the run's start times, the initial values of
         the groups that joined (and of any not frozen yet) and the providers' values."""
         problem = self.problem()
@@ -367,28 +367,40 @@ class TaskController:
             joined = run.take_joined()
             self.reset_monitors(joined)
             problem = self._prepare(joined)
-        elif self._steady and self._current_version == run.version:
+        elif self._steady and self._current is not None and self._current_version == run.version:
             problem = self._current  # nothing joined, no provider, every initial value frozen
         else:
             problem = self._prepare()
         self._last_problem = problem
         if problem.pending:
             problem.take_native()
-        step = problem.step if self._native_qp else None
-        if step is not None:
-            if step.qdot is None:
-                self._route(problem, step)
-            if dt != self._step_dt_value:
-                self._step_dt[0] = self._step_dt_value = dt
-            if step.step() == STEP_SOLVED:  # QP data, checks, DAQP, q̇ and integration in one C call
-                run.error = None
-                events = ()
-                if problem.monitors:  # events carry the tick's start time: the step left time alone
-                    events = tuple(self._check_monitors(problem))
-                    z[self._time_index] += dt
-                run.clock = float(z[self._time_index])
-                return _solved(step.qdot.copy(), events)
-        # the Python path; after a native step that did not solve it also finds the message
+        if problem.step is not None and self._native_qp:
+            solved = self._native_tick(problem, problem.step, dt)
+            if solved is not None:
+                return solved
+        return self._python_tick(problem, dt)
+
+    def _native_tick(self, problem: CompiledProblem, step: NativeStep, dt: float) -> TickResult | None:
+        """The tick in one C call (QP data, checks, DAQP, q̇ and the integration); None when the
+        step did not solve (the Python path then does the tick again and names the cause)."""
+        if step.qdot is None:
+            self._route(problem, step)
+        if dt != self._step_dt_value:
+            self._step_dt[0] = self._step_dt_value = dt
+        if step.step() != STEP_SOLVED or step.qdot is None:
+            return None
+        z, run = self.z, self.run
+        run.error = None
+        events: tuple[Event, ...] = ()
+        if problem.monitors:  # events carry the tick's start time: the step left time alone
+            events = tuple(self._check_monitors(problem))
+            z[self._time_index] += dt
+        run.clock = float(z[self._time_index])
+        return _solved(step.qdot.copy(), events)
+
+    def _python_tick(self, problem: CompiledProblem, dt: float) -> TickResult:
+        """The tick through the compiled function and the QP backend from Python; a failure is named."""
+        z, run = self.z, self.run
         problem.evaluate(z)
         if problem.may_fault and (fault := numerical_fault(problem)) is not None:
             return self._fail(f"{fault} at t = {self.time:.4f} s")
@@ -410,10 +422,12 @@ class TaskController:
         run.clock = float(z[self._time_index])
         return _solved(qdot, events)
 
-    def _route(self, problem: CompiledProblem, step) -> None:
-        routes = [np.arange(r.start, r.stop) if isinstance(r, slice) else r for r in self._routes[id(problem)]]
-        time_index = -1 if problem.monitors else self._time_index  # see tick
-        step.route(len(self.robot_names), *routes, self.z, time_index, self._step_dt)
+    def _route(self, problem: CompiledProblem, step: NativeStep) -> None:
+        columns, positions, feature_columns, feature_positions = (
+            np.arange(r.start, r.stop) if isinstance(r, slice) else r for r in self._routes[id(problem)])
+        time_index = -1 if problem.monitors else self._time_index  # see _native_tick
+        step.route(len(self.robot_names), columns, positions, feature_columns, feature_positions, self.z, time_index,
+                   self._step_dt)
 
     def halt(self, reason: str) -> TickResult:
         """Stops the task safely (e.g. a coordinating statechart failed): from now on every tick
@@ -497,7 +511,7 @@ class InitialValues:
         """Every node frozen: only a group joining changes one now."""
         return len(self._frozen) == len(self.aux)
 
-    def freeze(self, z: np.ndarray, layout: StateLayout, active: frozenset[str], joined: set[str]) -> None:
+    def freeze(self, z: np.ndarray, layout: StateLayout, active: frozenset[str], joined: set[str] | frozenset[str]) -> None:
         if not joined and len(self._frozen) == len(self.aux):
             return  # the usual tick: nothing joined, nothing waits for its first value
         for aux in self.aux:  # creation order: an inner node is frozen before an outer one uses it
@@ -548,7 +562,8 @@ def event_name(monitor: Monitor) -> str:
 def output_values(outputs: dict[str, Expr], flat: np.ndarray) -> dict[str, object]:
     from .expr.evaluate import to_numpy
 
-    values, offset = {}, 0
+    values: dict[str, object] = {}
+    offset = 0
     for name, expr in outputs.items():
         size = expr.sx.numel()
         values[name] = to_numpy(expr, flat[offset:offset + size].reshape(expr.SHAPE, order="F"))

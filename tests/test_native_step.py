@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import qpsolvers
 
+from etasl.context import Context
 from etasl.controller import ControllerSettings, TaskController
 from etasl.solver.native import compiler, daqp_c_library
 from etasl.specfile import load_spec_files
@@ -139,3 +140,40 @@ def test_a_dropped_controller_frees_its_native_steps_and_the_others_go_on():
     for _ in range(50):
         kept.tick()
     assert kept.agree()
+
+
+def failing_spec(kind: str) -> Context:
+    """A spec whose tick fails once the input ``r`` is set to 0: an infeasible hard set, a negative
+    weight or a Jacobian that is not finite."""
+    ctx = Context()
+    q = ctx.variable("q", vartype="robot", initial=0.5)
+    p = ctx.variable("p", vartype="robot", initial=1.0)
+    r = ctx.create_input_channel_scalar("r", 1.0)
+    ctx.constraint(name="soft", expr=q + p, target=3.0)
+    if kind == "infeasible":
+        ctx.constraint(name="low", expr=q + r, target_lower=1.0, priority=1)  # q >= 1 - r
+        ctx.constraint(name="high", expr=q, target_upper=0.5, priority=1)
+    elif kind == "weight":
+        ctx.constraint(name="weighed", expr=p, target=0.0, weight=r - 0.5)
+    else:
+        ctx.constraint(name="divided", expr=q / r, target=0.0)
+    return ctx
+
+
+@pytest.mark.parametrize("kind", ["infeasible", "weight", "not finite"])
+def test_a_failed_native_tick_names_its_cause_as_the_python_path_does(kind):
+    ctx = failing_spec(kind)
+    native = TaskController(ctx, ControllerSettings(native=True))
+    python = TaskController(ctx, ControllerSettings(native=False))
+    wait_for_native(native)
+    assert native.tick(DT).ok and python.tick(DT).ok
+    results = []
+    for c in (native, python):
+        c.set_input("r", 0.0)
+        results.append([c.tick(DT) for _ in range(3)])
+        c.set_input("r", 1.0)
+        results[-1].append(c.tick(DT))
+    for (n, p) in zip(*results):
+        assert n.ok == p.ok and n.message == p.message and [e.name for e in n.events] == [e.name for e in p.events]
+    assert not results[0][0].ok and results[0][0].message and results[0][-1].ok
+    assert native.problem().native

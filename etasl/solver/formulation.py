@@ -17,6 +17,7 @@ from __future__ import annotations
 import ctypes
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -75,8 +76,8 @@ class CompiledProblem:
 
     def _bind(self, function: ca.Function) -> None:
         self._buffer, self._call = function.buffer()
-        self._buffer.set_arg(0, memoryview(self.z))
-        self._buffer.set_res(0, memoryview(self.out))
+        self._buffer.set_arg(0, self.z.data)
+        self._buffer.set_res(0, self.out.data)
 
     def use_state(self, z: np.ndarray) -> None:
         """Reads the state from ``z`` itself (the controller's state vector, float64, contiguous) instead
@@ -128,12 +129,16 @@ class CompiledProblem:
         shapes = [("_h_velocity", (n, n)), ("_slack_weights", (mi,)), ("g", (nx,)), ("_row_jacobian", (m, n)),
                   ("lower", (nx + m,)), ("upper", (nx + m,)), ("monitor_values", (len(self.monitors),)),
                   ("output_values", (sum(output_sizes),)), ("row_weights", (len(self.weighed),))]
-        offset = 0
+        views, offset = {}, 0
         for name, shape in shapes:
             size = math.prod(shape)
-            setattr(self, name, self.out[offset:offset + size].reshape(shape))  # row-major: what DAQP takes
+            views[name] = self.out[offset:offset + size].reshape(shape)  # row-major: what DAQP takes
             self._offsets[name] = offset
             offset += size
+        self._h_velocity, self._slack_weights, self.g = views["_h_velocity"], views["_slack_weights"], views["g"]
+        self._row_jacobian, self.lower, self.upper = views["_row_jacobian"], views["lower"], views["upper"]
+        self.monitor_values, self.output_values = views["monitor_values"], views["output_values"]
+        self.row_weights = views["row_weights"]
         if mi == 0:
             self.H, self.A = self._h_velocity, self._row_jacobian
             return
@@ -187,7 +192,7 @@ def compile_problem(spec: Spec, layout: StateLayout, rows: list[ScalarConstraint
     x = ca.vertcat(*(spec.variables[c].symbol for c in columns)) if columns else ca.SX(0, 1)
     w, wdot = layout.timed_symbols()
 
-    blocks = {"hard": [], "eq": [], "ineq": []}
+    blocks: dict[str, list[ScalarConstraint]] = {"hard": [], "eq": [], "ineq": []}
     for row in rows:
         soft = all_soft or row.priority == 2
         kind = "hard" if not soft else ("eq" if row.is_equality else "ineq")
@@ -249,7 +254,7 @@ def _rows_data(rows: list[ScalarConstraint], x: ca.SX, w: ca.SX, wdot: ca.SX):
                 groups.setdefault(getattr(row, f"controller_{side}").kind, []).append(i)
         for kind, index in groups.items():
             controllers = [getattr(rows[i], f"controller_{side}") for i in index]
-            params = {name: _Stacked(ca.vertcat(*(c.params[name].sx for c in controllers)))
+            params: dict[str, Any] = {name: _Stacked(ca.vertcat(*(c.params[name].sx for c in controllers)))
                       for name in controllers[0].params}
             targets = ca.DM([getattr(rows[i], f"target_{side}") for i in index])
             bound[index] = Controller(kind, params).bound(targets - meas[index], feedforward[index])

@@ -70,11 +70,8 @@ def build_layout(ctx: Spec, frozen_aux: list[Aux]) -> StateLayout:
     for group, start in ctx.start_times.items():
         layout.add(start.sx.name(), start.sx)
     for aux in frozen_aux:
-        first = None
-        for k in range(aux.symbol.numel()):
-            position = layout.add(aux.symbol[k].name(), aux.symbol[k])
-            first = position if first is None else first
-        layout.frozen[_aux_key(aux)] = first
+        positions = [layout.add(aux.symbol[k].name(), aux.symbol[k]) for k in range(aux.symbol.numel())]
+        layout.frozen[_aux_key(aux)] = positions[0]
     one = layout.add("rate:time", ca.SX.sym("rate:time"))
     layout.rates.append(one)
     for i in layout.timed[1:]:

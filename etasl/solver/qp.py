@@ -257,6 +257,7 @@ class DaqpBackend(QPBackend):
         if exitflag < 0:
             return self._failure(p.n, QPStatus.FAILED, 0,
                                  f"daqp setup/update exit flag {exitflag}")
+        assert self._model is not None  # set up above
         x, _, exitflag, info = self._model.solve()
         iterations = int(info["iterations"])
         if exitflag > 0:
@@ -325,6 +326,7 @@ class DaqpBackend(QPBackend):
         # equality pattern.
         if not _same(p.equality, last.equality):
             changes["sense"] = self._sense(p)
+        assert self._model is not None  # _solve sets it up before the first update
         return self._model.update(**changes)
 
 
