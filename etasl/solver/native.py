@@ -16,6 +16,7 @@ build has no step and the controller solves through the ``daqp`` package.
 from __future__ import annotations
 
 import ctypes
+import functools
 import shutil
 import subprocess
 import tempfile
@@ -58,6 +59,16 @@ _pointer = ctypes.c_void_p
 _counter = itertools.count()
 _directory: Path | None = None
 _directory_lock = threading.Lock()
+# Held by a build while it is inside CasADi (code generation, loading the library): CasADi runs
+# without the GIL, and a build inside it while the interpreter exits may crash the process.
+_casadi_phase = threading.Lock()
+
+
+def _exiting() -> None:
+    _casadi_phase.acquire()  # never released: a build waits here until the process ends
+
+
+atexit.register(_exiting)
 
 
 def compiler() -> str | None:
@@ -109,9 +120,10 @@ def build_native(function: ca.Function, with_step: bool = True) -> NativeBuild:
     source = directory / f"{stem}.c"
     library = directory / f"{stem}.so"
     try:
-        generator = ca.CodeGenerator(source.name, {"with_header": False, "casadi_int": "long long int"})
-        generator.add(function)
-        generator.generate(str(directory) + "/")
+        with _casadi_phase:
+            generator = ca.CodeGenerator(source.name, {"with_header": False, "casadi_int": "long long int"})
+            generator.add(function)
+            generator.generate(str(directory) + "/")
         sources, extra = [str(source)], []
         if daqp is not None:
             sources.append(str(STEP_SOURCE))
@@ -120,7 +132,9 @@ def build_native(function: ca.Function, with_step: bool = True) -> NativeBuild:
         with source.open() as text:
             large = sum(1 for _ in text) > LARGE_SOURCE
         _compile(cc, sources, extra, library, large)
-        return NativeBuild(ca.external(name, str(library)), ctypes.CDLL(str(library)) if daqp is not None else None)
+        with _casadi_phase:
+            external = ca.external(name, str(library))
+        return NativeBuild(external, ctypes.CDLL(str(library)) if daqp is not None else None)
     finally:
         source.unlink(missing_ok=True)
 
@@ -190,7 +204,8 @@ class NativeStep:
             raise ControllerError("native step: its work arrays could not be allocated")
         self._handle = _pointer(handle)
         weakref.finalize(self, library.etasl_step_free, self._handle)
-        self._step = library.etasl_step
+        # the tick's call: C all the way (a partial of a ctypes function adds no Python frame)
+        self.step: Callable[[], int] = functools.partial(library.etasl_step, self._handle)
         self._routes: tuple[np.ndarray, ...] = ()
         self.qdot: np.ndarray | None = None
 
@@ -212,11 +227,6 @@ class NativeStep:
         self._routes = (qdot, state, dt, sizes, *indices)  # alive as long as the C side points to them
         self.library.etasl_step_route(self._handle, *(a.ctypes.data for a in self._routes))
         self.qdot = qdot
-
-    def step(self) -> int:
-        return self._step(self._handle)
-
-    __call__ = step
 
     def reset(self) -> None:
         """Drops DAQP's workspace: the next step sets it up afresh."""
