@@ -262,7 +262,7 @@ class TaskController:
             monitors = [m for m in self.spec.monitors if m.group in active]
             columns = set(self.robot_names) | set(self.feature_names)
             problem = compile_problem(self.spec, self.layout, rows, monitors, list(self.spec.outputs.values()), columns,
-                                      self.mu, active=active, cse=not self.settings.native)
+                                      self.mu, active=active, cse=None if self.settings.native else True)
             problem.use_state(self.z)
             self._routes[id(problem)] = self._velocity_routes(problem)
             self._problems[active] = problem

@@ -31,6 +31,9 @@ from .layout import StateLayout, refuse_uncertainty_features
 from .native import NativeBuild, NativeStep
 
 
+CSE_INSTRUCTIONS = 16_000  # see compile_problem (the demonstrator has 8,530 unmerged)
+
+
 @dataclass(frozen=True)
 class RowBlock:
     """Rows of one kind, with the names that error messages use."""
@@ -167,7 +170,7 @@ def _decision_columns(rows: list[ScalarConstraint], layout: StateLayout, allowed
 
 def compile_problem(spec: Spec, layout: StateLayout, rows: list[ScalarConstraint], monitors: list[Monitor],
                     outputs: list[Expr], columns_from: set[str], regularization: float,
-                    active: frozenset[str] = frozenset(), all_soft: bool = False, cse: bool = True) -> CompiledProblem:
+                    active: frozenset[str] = frozenset(), all_soft: bool = False, cse: bool | None = True) -> CompiledProblem:
     """Builds the one CasADi function that gives all QP data, monitor values and outputs of a tick.
 
     ``regularization`` is mu of the objective (see the module docstring): H and g are outputs of
@@ -180,8 +183,10 @@ def compile_problem(spec: Spec, layout: StateLayout, rows: list[ScalarConstraint
     (the controller freezes their values).
 
     ``cse``: the function's common subexpressions are merged: a quarter fewer operations for the
-    demonstrator's virtual machine, and three quarters of the compile time. A problem that goes
-    native soon can do without: the C compiler merges them itself.
+    demonstrator's virtual machine, and three quarters of the compile time. ``None``: only for a
+    function of more than CSE_INSTRUCTIONS operations unmerged; below, the C compiler merges about
+    as well (a problem that goes native soon), beyond, the merge takes 6x fewer operations (a chain
+    with 1002 rows) and gcc would not find them.
     """
     if spec.variables_of("uncertaintyfeature"):  # else there is nothing to refuse
         used = set()
@@ -224,7 +229,9 @@ def compile_problem(spec: Spec, layout: StateLayout, rows: list[ScalarConstraint
     constants = tuple(a for a in all_aux(rows, monitors, outputs) if a.kind == "constant")
     flat = expand_aux(ca.densify(flat), constants)
     flat = ca.densify(flat)
-    function = ca.Function("qp_data", [layout.z], [flat], {"cse": cse})
+    function = ca.Function("qp_data", [layout.z], [flat], {"cse": bool(cse)})
+    if cse is None and function.n_instructions() > CSE_INSTRUCTIONS:
+        function = ca.Function("qp_data", [layout.z], [flat], {"cse": True})
     names = {k: RowBlock(tuple(r.full_name for r in blocks[k])) for k in blocks}
     sizes = [o.sx.numel() for o in outputs]
     return CompiledProblem(function, columns, names, monitors, sizes, tuple(ordered),
