@@ -9,7 +9,7 @@ from importlib import metadata
 
 import numpy as np
 
-PACKAGES = ("casadi", "daqp", "piqp", "pin", "pin-pink", "qpsolvers", "numpy")
+PACKAGES = ("casadi", "daqp", "piqp", "pin", "pin-pink", "mink", "mujoco", "qpsolvers", "numpy")
 
 
 def elapsed_s(start_ns: int) -> float:

@@ -14,9 +14,15 @@ For each configuration, in one process:
   phases in which the machine is slower (other load) affect them alike. Each block starts with one
   untimed tick: the first tick after a switch runs 2-4x slower on caches the others have cooled.
 
-A second, instrumented run of daqp with native code splits a tick into evaluate (the compiled function
-gives H and g too) / QP solve (DAQP's own update and solve, and the wrapper around them) / the rest; it runs in interleaved
-blocks with an uninstrumented controller, whose median shows what the timers themselves cost.
+Where a tick goes, for daqp with native code and for daqp on the SX virtual machine: an instrumented
+controller runs in interleaved blocks with an uninstrumented one, whose median shows what the timers
+themselves cost. Native: the one C call of a tick (``etasl_step``: the generated QP-data function,
+the checks, DAQP's update with its hot start and DAQP's solve, timed inside the call with
+``clock_gettime``) and the Python around it. VM: the compiled function's call (it gives H and g too),
+the DAQP binding's update and solve, the backend's glue and the rest of the tick.
+
+Agreement: a native and a VM controller tick from the same state for AGREEMENT ticks (the VM one
+is given the native one's state after each tick); the largest difference of their joint velocities.
 
 Run alone:  .venv/bin/python benchmarks/demonstrator_tick.py [--ticks 10000]
 """
@@ -43,6 +49,7 @@ DEMONSTRATOR = Path(__file__).resolve().parents[1] / "examples" / "bimanual" / "
 DT = 0.01
 TICKS = 10_000
 WARMUP = 100
+AGREEMENT = 3000
 BLOCK = 250  # ticks of one configuration before the next one runs
 CONFIGURATIONS = (("daqp", False), ("daqp", True), ("piqp", False), ("piqp", True))
 
@@ -159,15 +166,43 @@ class TimedModel:
         self.solve = stopwatch.wrap("daqp_solve", model.solve)
 
 
-def instrument(controller: TaskController, stopwatch: Stopwatch) -> None:
+def instrument_vm(controller: TaskController, stopwatch: Stopwatch) -> None:
     """Times the problem's evaluate (and the compiled function call in it), the backend's solve and the
-    DAQP model's update and solve. Call it after a tick: the native function and the model exist then."""
+    DAQP model's update and solve. Call it after a tick: the model exists then."""
     problem = controller.problem()
     problem.evaluate = stopwatch.wrap("evaluate", problem.evaluate)
     problem._call = stopwatch.wrap("function_call", problem._call)
     backend = controller.backend
     backend.solve_stacked = stopwatch.wrap("qp_solve", backend.solve_stacked)
     backend._model = TimedModel(backend._model, stopwatch)
+
+
+class NativeTimer:
+    """Reads the native step's own timers (evaluation, DAQP update, DAQP solve) after each call."""
+
+    def __init__(self, step, stopwatch: Stopwatch):
+        self.info = step.info
+        step.timing(True)
+        call = stopwatch.wrap("step", step.step)
+        current = stopwatch.current
+        for name in ("c_evaluation", "c_update", "c_solve"):
+            current[name] = 0
+
+        def timed() -> int:
+            code = call()
+            current["c_evaluation"] += int(self.info[2])
+            current["c_update"] += int(self.info[3])
+            current["c_solve"] += int(self.info[4])
+            return code
+
+        step.step = timed
+
+
+def instrument_native(controller: TaskController, stopwatch: Stopwatch) -> None:
+    step = controller.problem().step
+    if step is None:
+        raise RuntimeError("the native step is not in use")
+    NativeTimer(step, stopwatch)
 
 
 def instrumented_ticks(controller: TaskController, stopwatch: Stopwatch, ticks: int, dt: float = DT) -> dict:
@@ -190,16 +225,28 @@ def instrumented_ticks(controller: TaskController, stopwatch: Stopwatch, ticks: 
     return {name: np.array(values, dtype=np.int64) for name, values in rows.items()}
 
 
-def components(rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+def vm_components(rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Disjoint parts of one tick (ns), in the order of a tick."""
     return {
-        "evaluate: compiled function call": rows["function_call"],
-        "evaluate: state copy and call glue": rows["evaluate"] - rows["function_call"],
-        "QP: daqp Model.update (new H and A)": rows["daqp_update"],
+        "evaluate: compiled function call (SX virtual machine)": rows["function_call"],
+        "evaluate: call glue": rows["evaluate"] - rows["function_call"],
+        "QP: daqp Model.update (new H and f; A and bounds read in place)": rows["daqp_update"],
         "QP: daqp Model.solve": rows["daqp_solve"],
         "QP: backend glue (checks, conversions)": rows["qp_solve"] - rows["daqp_update"] - rows["daqp_solve"],
         "rest of tick (groups, monitors, routing, result)": rows["tick"] - rows["evaluate"] - rows["qp_solve"],
-        "robot integration (set_joint_positions)": rows["integration"],
+        "robot integration (q + q̇ dt, set_joint_positions)": rows["integration"],
+    }
+
+
+def native_components(rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    inside = rows["c_evaluation"] + rows["c_update"] + rows["c_solve"]
+    return {
+        "native step: generated QP-data function": rows["c_evaluation"],
+        "native step: checks, DAQP update (new H, A) and hot start": rows["c_update"],
+        "native step: DAQP solve": rows["c_solve"],
+        "native step: call (ctypes), q̇ and feature integration": rows["step"] - inside,
+        "rest of tick (Python: groups, result)": rows["tick"] - rows["step"],
+        "robot integration (q + q̇ dt, set_joint_positions)": rows["integration"],
     }
 
 
@@ -218,26 +265,45 @@ def alternating(reference: TaskController, controller: TaskController, stopwatch
     return np.concatenate(plain), {name: np.concatenate([r[name] for r in blocks]) for name in blocks[0]}
 
 
-def breakdown(ticks: int = TICKS, block: int = BLOCK) -> dict:
-    """Where a tick of daqp with native code goes. The instrumented controller runs in interleaved blocks
-    with an uninstrumented one (the reference), so the instrumentation's own cost can be read off."""
+def breakdown(native: bool, ticks: int = TICKS, block: int = BLOCK) -> dict:
+    """Where a tick of daqp goes (native code or the VM). The instrumented controller runs in
+    interleaved blocks with an uninstrumented one (the reference), so the instrumentation's own cost
+    can be read off."""
     stopwatch = Stopwatch()
-    reference, _ = prepared_controller("daqp", True)
-    controller, _ = prepared_controller("daqp", True)
+    reference, _ = prepared_controller("daqp", native)
+    controller, _ = prepared_controller("daqp", native)
     for c in (reference, controller):
         timed_ticks(c, WARMUP)
-    instrument(controller, stopwatch)
+    (instrument_native if native else instrument_vm)(controller, stopwatch)
     stopwatch.take()
     plain, rows = alternating(reference, controller, stopwatch, ticks, block)
-    if (rows["daqp_solve"] == 0).any():
+    if not native and (rows["daqp_solve"] == 0).any():
         raise RuntimeError("the backend set DAQP up afresh during the breakdown: some ticks are not split")
     total = rows["tick"] + rows["integration"]
-    parts = {name: stats_us(values) for name, values in components(rows).items()}
+    parts = {name: stats_us(values) for name, values in (native_components if native else vm_components)(rows).items()}
     median_sum = sum(part["median_us"] for part in parts.values())
     for part in parts.values():
         part["share"] = part["median_us"] / median_sum  # medians: a few preempted ticks do not skew it
-    return {"backend": "daqp", "native": True, "total": stats_us(total), "reference": stats_us(plain),
+    return {"backend": "daqp", "native": native, "total": stats_us(total), "reference": stats_us(plain),
             "parts": parts}
+
+
+def agreement(ticks: int = AGREEMENT, dt: float = DT) -> dict:
+    """The largest difference of the joint velocities of a native and a VM controller ticking from the
+    same states (the VM one gets the native one's state after each tick)."""
+    native, _ = prepared_controller("daqp", True)
+    vm, _ = prepared_controller("daqp", False)
+    vm.z[:] = native.z
+    worst, q = 0.0, native.joint_positions
+    for _ in range(ticks):
+        a, b = native.tick(dt), vm.tick(dt)
+        if not (a.ok and b.ok):
+            raise RuntimeError(f"agreement: a tick failed: {a.message or b.message}")
+        worst = max(worst, float(np.abs(a.joint_velocities - b.joint_velocities).max()))
+        q = q + a.joint_velocities * dt
+        native.set_joint_positions(q)
+        vm.z[:] = native.z
+    return {"ticks": ticks, "max_joint_velocity_difference": worst}
 
 
 # --- reporting ----------------------------------------------------------------------------------
@@ -257,7 +323,7 @@ def tick_table(results: list[dict]) -> str:
 
 
 def breakdown_table(result: dict) -> str:
-    lines = ["| part of a tick (daqp, native) | median µs | mean µs | share of the medians' sum |",
+    lines = [f"| part of a tick ({configuration_name(result)}) | median µs | mean µs | share of the medians' sum |",
              "|---|---|---|---|"]
     for name, s in result["parts"].items():
         lines.append(f"| {name} | {s['median_us']:.1f} | {s['mean_us']:.1f} | {100 * s['share']:.0f} % |")
@@ -272,10 +338,14 @@ def main() -> None:
     parser.add_argument("--ticks", type=int, default=TICKS)
     parser.add_argument("--json", type=Path, help="write the results to this file")
     args = parser.parse_args()
-    results = {"ticks": measure_all(args.ticks), "breakdown": breakdown(args.ticks)}
+    results = {"ticks": measure_all(args.ticks), "breakdown": [breakdown(True, args.ticks), breakdown(False, args.ticks)],
+               "agreement": agreement()}
     print(tick_table(results["ticks"]))
-    print()
-    print(breakdown_table(results["breakdown"]))
+    for part in results["breakdown"]:
+        print()
+        print(breakdown_table(part))
+    print(f"\nnative against VM, {results['agreement']['ticks']} ticks from the same states: joint velocities differ by "
+          f"at most {results['agreement']['max_joint_velocity_difference']:.1e} rad/s")
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
 
