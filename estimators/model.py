@@ -79,7 +79,7 @@ class CompiledModel:
         with self._native_lock:
             if self._native is None:
                 try:
-                    self._native = build_native(self.function.map(CHUNK, "serial"))
+                    self._native = build_native(self.function.map(CHUNK, "serial"), with_step=False).function
                 except ControllerError:
                     return False
             return True
