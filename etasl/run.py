@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 from .groups import apply_command
 from .spec import Spec
 
+KEPT_COMMANDS = 256
+
 
 @dataclass
 class Run:
@@ -28,6 +30,8 @@ class Run:
     error: str | None = None  # a QP failure: the run recovers when a later tick solves
     halted: str | None = None  # stopped for good (e.g. its statechart failed)
     version: int = 0  # counts changes of the active set (the controller caches a problem per set)
+    _commands: dict[tuple[frozenset[str], str], tuple[frozenset[str], frozenset[str]]] = field(
+        default_factory=dict, repr=False)  # activate_cmd results, so a switch seen before parses nothing
 
     @classmethod
     def start(cls, spec: Spec) -> "Run":
@@ -39,7 +43,14 @@ class Run:
     def activate_cmd(self, cmd: str) -> frozenset[str]:
         """Applies an activate_cmd now: each group it (re)starts gets the clock as its start time and
         joins the problem at the next tick. Returns the started groups."""
-        active, started = apply_command(self.spec.groups.known, self.active, cmd)
+        key = (self.active, cmd)
+        done = self._commands.get(key)
+        if done is None:
+            done = apply_command(self.spec.groups.known, self.active, cmd)
+            if len(self._commands) >= KEPT_COMMANDS:  # commands from outside: keep a bounded number
+                self._commands.clear()
+            self._commands[key] = done
+        active, started = done
         self._set_active(active)
         for group in started:
             self.start_times[group] = self.clock

@@ -16,6 +16,7 @@ from etasl.errors import SpecError
 from etasl.expr import constant, initial_value, sqrt
 from etasl.fsm import Statechart, activate, build, state, trans
 from etasl.fsm.coordinator import Coordinator
+from etasl.groups import ROOT
 from etasl.robot import UrdfExpr
 from etasl.sim import simulate
 
@@ -138,6 +139,24 @@ def test_a_group_activated_again_holds_the_value_at_its_new_activation():
     run(c, 50)
     assert first_hold == pytest.approx(0.5, abs=1e-9) and second_hold > first_hold + 0.2
     assert c.value_of("q") == pytest.approx(second_hold, abs=1e-12)
+
+
+def test_a_switch_seen_before_restarts_its_groups_and_commands_kept_are_bounded():
+    from etasl.run import KEPT_COMMANDS
+
+    c = TaskController(move_and_hold())
+    for k in range(3):  # the same command from the same set, three times
+        run(c, 10)
+        c.activate_cmd("-hold +move")
+        assert c.run.start_times[f"{ROOT}.move"] == pytest.approx(c.time)
+        c.activate_cmd("-move +hold")
+        assert c.run.start_times[f"{ROOT}.hold"] == pytest.approx(c.time) and c.run.active == {ROOT, f"{ROOT}.hold"}
+    with pytest.raises(SpecError, match="nothing"):
+        c.activate_cmd("+nothing")
+    assert c.run.active == {ROOT, f"{ROOT}.hold"}
+    for k in range(KEPT_COMMANDS + 10):  # e.g. made-up commands over the network
+        c.activate_cmd("-move " * (k % 7 + 1) + "+hold" + " " * (k // 7))
+    assert len(c.run._commands) <= KEPT_COMMANDS
 
 
 def test_initial_value_needs_a_time_argument():
