@@ -72,7 +72,9 @@ class Expr:
     __slots__ = ("sx", "aux")
 
     def __init__(self, sx: Any, *, aux: tuple[Aux, ...] = ()):
-        sx = ca.SX(sx)
+        # SX(an SX) copies it, at about 37 µs; a graph is never changed in place, so it is shared
+        if not isinstance(sx, ca.SX):
+            sx = ca.SX(sx)
         if sx.shape != self.SHAPE:
             raise ExpressionTypeError(f"{self.TYPE} needs a {self.SHAPE[0]}x{self.SHAPE[1]} graph, got {sx.shape}")
         self.sx = sx
