@@ -23,9 +23,9 @@ demo: $(STAMP)
 	$(BIN)/etasl simulate examples/bimanual/bimanual.py --duration 12 --dt 0.01 --out out/bimanual_trace.csv
 	$(BIN)/python examples/bimanual/plots.py out/bimanual_trace.csv out
 
-# One worker per core (at most 4), each taking whole test files: a file's tests share their fixtures.
+# One worker per core (at most 4); an idle worker takes tests from a busy one (the long service files).
 test: $(STAMP)
-	$(BIN)/pytest -n auto --maxprocesses 4 --dist loadfile
+	$(BIN)/pytest -n auto --maxprocesses 4 --dist worksteal
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
