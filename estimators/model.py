@@ -70,6 +70,7 @@ class CompiledModel:
     _callers: threading.local = field(default_factory=threading.local)
     _native: ca.Function | None = None  # the function mapped over CHUNK rows, as native code
     _native_lock: threading.Lock = field(default_factory=threading.Lock)
+    _native_failed: bool = False
 
     def use_native_code(self) -> bool:
         """Evaluates calls of up to CHUNK rows from now on through C code generated from the function
@@ -77,12 +78,12 @@ class CompiledModel:
         batch smoother's calls 5-8x faster. False, and the virtual machine stays, where no build is
         possible."""
         with self._native_lock:
-            if self._native is None:
+            if self._native is None and not self._native_failed:
                 try:
                     self._native = build_native(self.function.map(CHUNK, "serial"), with_step=False).function
-                except ControllerError:
-                    return False
-            return True
+                except (ControllerError, RuntimeError, OSError):
+                    self._native_failed = True  # no compiler, or it refused: no second try
+            return self._native is not None
 
     @functools.cached_property
     def diagonal_whitening(self) -> np.ndarray | None:

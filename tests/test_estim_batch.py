@@ -240,3 +240,23 @@ def test_a_large_calibration_runs_on_native_code_and_covers_the_truth():
     assert result.converged and result.consistent
     for name, truth in TABLE.TRUTH.items():
         assert abs(result.estimates[name] - truth) < 4 * result.stds[name]
+
+
+def test_without_a_compiler_the_model_stays_on_the_virtual_machine_and_tries_once(monkeypatch):
+    from etasl.estimators import model as model_module
+    from etasl.estimators.model import compile_model
+
+    builds = []
+
+    def no_compiler(function, with_step=True):
+        builds.append(function)
+        raise model_module.ControllerError("no C compiler found for native code")
+
+    monkeypatch.setattr(model_module, "build_native", no_compiler)
+    model = compile_model(TABLE.table_model(Context()))
+    assert not model.use_native_code() and not model.use_native_code()
+    assert len(builds) == 1 and model._native is None
+    rows = 100  # a call that native code would take: the virtual machine gives it
+    h, ju, jw = model.evaluate(np.zeros((rows, model.n_u)), np.ones((rows, model.n_w)), np.zeros((rows, model.n_q)),
+                               np.zeros(rows))
+    assert h.shape == (rows, model.m) and np.all(np.isfinite(ju)) and np.all(np.isfinite(jw))
