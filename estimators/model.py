@@ -127,27 +127,6 @@ class CompiledModel:
             self._maps[key] = base if n == 1 else base.map(n, "serial")
         return self._maps[key]
 
-    def _call_native(self, args: list[np.ndarray], shapes: list[tuple[int, ...]]) -> list[np.ndarray]:
-        """The native function's call on the rows of ``args`` (padded to CHUNK rows), through a buffer
-        and arrays made once per thread."""
-        assert self._native is not None
-        caller = getattr(self._callers, "native", None)
-        if caller is None:
-            buffer, call = self._native.buffer()
-            inputs = [np.zeros((CHUNK, a.shape[1])) for a in args]
-            outputs = [np.zeros((CHUNK, *shape[1:])) for shape in shapes]
-            for i, a in enumerate(inputs):
-                buffer.set_arg(i, memoryview(a))
-            for i, r in enumerate(outputs):
-                buffer.set_res(i, memoryview(r))
-            caller = self._callers.native = (buffer, call, inputs, outputs)
-        _, call, inputs, outputs = caller
-        n = args[0].shape[0]
-        for target, a in zip(inputs, args):
-            target[:n] = a
-        call()
-        return [r[:n].copy() for r in outputs]
-
     def _call(self, kind: str, args: list[np.ndarray], shapes: list[tuple[int, ...]]) -> list[np.ndarray]:
         """One call of the mapped function through CasADi's buffer interface.
 
@@ -167,22 +146,35 @@ class CompiledModel:
                 buffer.set_res(i, memoryview(r))
             call()
             return results
+        return self._reused_call((kind, n), lambda: self._mapped(kind, n), n, args, shapes)
+
+    def _call_native(self, args: list[np.ndarray], shapes: list[tuple[int, ...]]) -> list[np.ndarray]:
+        """The native function's call on the rows of ``args``, padded to its CHUNK rows."""
+        native = self._native
+        assert native is not None
+        return self._reused_call(("native", CHUNK), lambda: native, CHUNK, args, shapes)
+
+    def _reused_call(self, key: tuple[str, int], function, rows: int, args: list[np.ndarray],
+                     shapes: list[tuple[int, ...]]) -> list[np.ndarray]:
+        """A call of ``function()`` (over ``rows`` rows) through a buffer and arrays made once per thread
+        and ``key``: the n <= rows rows of ``args`` are copied in, the n rows of the results out."""
         callers = self._callers.__dict__.setdefault("by_size", {})
-        caller = callers.get((kind, n))
+        caller = callers.get(key)
         if caller is None:
-            buffer, call = self._mapped(kind, n).buffer()
-            inputs = [np.zeros(np.shape(a)) for a in args]
-            outputs = [np.zeros(shape) for shape in shapes]
+            buffer, call = function().buffer()
+            inputs = [np.zeros((rows, *np.shape(a)[1:])) for a in args]
+            outputs = [np.zeros((rows, *shape[1:])) for shape in shapes]
             for i, a in enumerate(inputs):
                 buffer.set_arg(i, memoryview(a))
             for i, r in enumerate(outputs):
                 buffer.set_res(i, memoryview(r))
-            caller = callers[(kind, n)] = (buffer, call, inputs, outputs)
+            caller = callers[key] = (buffer, call, inputs, outputs)
         _, call, inputs, outputs = caller
+        n = args[0].shape[0]
         for target, a in zip(inputs, args):
-            target[...] = a
+            target[:n] = a
         call()
-        return [r.copy() for r in outputs]
+        return [r[:n].copy() for r in outputs]
 
     def evaluate(self, U: np.ndarray, W: np.ndarray, Q: np.ndarray, T: np.ndarray,
                  jacobians: bool = True, Z: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
