@@ -38,7 +38,6 @@ at the estimate (:func:`show_measurements`).
 from __future__ import annotations
 
 import os
-import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -48,6 +47,7 @@ from urllib.parse import quote
 
 import numpy as np
 
+from .ending import end_after
 from .network.errors import ServiceError
 
 DEFAULT_GRPC = "rerun+http://127.0.0.1:9876/proxy"
@@ -374,22 +374,9 @@ def serve_then_close(dashboard: Dashboard, seconds: float | None, code: int) -> 
     interpreter's exit (rerun-io/rerun#1843)."""
     try:
         if keep_serving(dashboard, seconds, lambda line: print(line, flush=True)):
-            exit_anyway_after(SHUTDOWN_S, code)
+            end_after(SHUTDOWN_S, code)
     finally:
         dashboard.close()
-
-
-def exit_anyway_after(seconds: float, code: int) -> None:
-    """Ends the process with ``code`` in ``seconds`` unless it has ended by then."""
-
-    def leave() -> None:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
-
-    timer = threading.Timer(seconds, leave)
-    timer.daemon = True  # it runs on through the interpreter's exit, where the hold happens
-    timer.start()
 
 
 def _plain(value: Any) -> Any:

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import signal
 import sys
 from pathlib import Path
 
 from etasl.dashboard import rerun_target
+from etasl.ending import end_without_finalization
 from etasl.network.arguments import add_network_arguments, network_from_args
 
 from .config import Limits, ServiceConfig, default_store
@@ -96,16 +96,8 @@ def run_serve(args: argparse.Namespace) -> int:
         for s, handler in previous.items():
             signal.signal(s, handler)
         service.stop()
+    # Zenoh's threads call into Python: one doing so while the interpreter finalizes aborts the process
+    # ("FATAL: exception not rethrown"), and everything is stored and closed by now
     end_without_finalization(0)
     return 0
-
-
-def end_without_finalization(code: int) -> None:
-    """Ends the process now: everything is stored and closed. Zenoh's threads call into Python, and
-    one doing so while the interpreter finalizes aborts the process on Python before 3.14 (PyO3;
-    glibc says "FATAL: exception not rethrown"), so the interpreter does not finalize."""
-    for stream in (sys.stdout, sys.stderr):
-        with contextlib.suppress(OSError, ValueError):
-            stream.flush()
-    os._exit(code)
 

@@ -206,6 +206,6 @@ def test_only_a_web_target_goes_on_serving_after_the_run():
 
 def test_a_web_run_ends_even_when_its_server_holds_the_exit():
     # after Ctrl-C, a --rerun web run leaves within SHUTDOWN_S with its own exit code, whatever holds it
-    held = "import time, etasl.dashboard as d; d.exit_anyway_after(0.2, 3); time.sleep(60)"
+    held = "import time, etasl.ending as e; e.end_after(0.2, 3); time.sleep(60)"
     done = subprocess.run([sys.executable, "-c", held], capture_output=True, timeout=30)
     assert done.returncode == 3
