@@ -93,25 +93,24 @@ class _Fit(_Shape):
     demonstrations: Rows
 
 
-class _Model(_Shape):
+class _Trajectory(_Shape):
+    """The fields of every version's model."""
+
     format: str
     version: int
     dof: Positive
     method: Literal[METHODS]  # type: ignore[valid-type]
     knots: list[float]
     durations: list[float] | None
+
+
+class _Model(_Trajectory):
     ppca: _Ppca
     noise: _Noise
     fit: _Fit | None
 
 
-class _ModelV1(_Shape):
-    format: str
-    version: int
-    dof: Positive
-    method: Literal[METHODS]  # type: ignore[valid-type]
-    knots: list[float]
-    durations: list[float] | None
+class _ModelV1(_Trajectory):
     ppca: _PpcaV1
 
 
