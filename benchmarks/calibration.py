@@ -147,11 +147,7 @@ def measure(n: int, joint: bool, scipy: bool, example, make_spec) -> dict:
     simulation = simulate_measurements(spec, robot_time, robot, example.TRUTH, seed=12)
     simulate_s = time.perf_counter() - t_sim
     model_of(spec)  # compile once, outside the timings
-    times, result = [], None
-    for _ in range(REPEATS):
-        started = time.perf_counter()
-        result = smooth(spec, simulation.data)
-        times.append(time.perf_counter() - started)
+    result, times = _timed(lambda: smooth(spec, simulation.data))
     etasl_s = float(np.median(times))
     row = {"measurements": n, "simulate_s": round(simulate_s, 3), "etasl_s": round(etasl_s, 3),
            "etasl_first_s": round(times[0], 3),
@@ -172,6 +168,16 @@ def measure(n: int, joint: bool, scipy: bool, example, make_spec) -> dict:
     return row
 
 
+def _timed(solve):
+    """The last of REPEATS solves and the seconds of each."""
+    result, times = None, []
+    for _ in range(REPEATS):
+        started = time.perf_counter()
+        result = solve()
+        times.append(time.perf_counter() - started)
+    return result, times
+
+
 def _difference(u, result) -> float:
     observable = np.array([n not in result.observability.variables for n in result.names])
     return float(np.max((np.abs(u - result.estimate) / result.std)[observable]))
@@ -179,12 +185,9 @@ def _difference(u, result) -> float:
 
 def _reduced(problem: ScipyProblem, w0, result, etasl_s: float) -> dict:
     reduced = ReducedScipyProblem(problem, w0)
-    times = []
-    for _ in range(REPEATS):
-        started = time.perf_counter()
-        solution = optimize.least_squares(reduced.residuals, problem.spec.initial_value.copy(), jac=reduced.jacobian,
-                                          method="lm", ftol=1e-12, xtol=1e-12, gtol=1e-12)
-        times.append(time.perf_counter() - started)
+    solution, times = _timed(lambda: optimize.least_squares(
+        reduced.residuals, problem.spec.initial_value.copy(), jac=reduced.jacobian, method="lm", ftol=1e-12,
+        xtol=1e-12, gtol=1e-12))
     seconds = float(np.median(times))
     return {"scipy_reduced_s": round(seconds, 3), "scipy_reduced_nfev": int(solution.nfev),
             "scipy_reduced_cost": float(2 * solution.cost),
