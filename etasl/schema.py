@@ -44,6 +44,34 @@ def convert(data: Any, shape: type[T], where: str = "", error: type[Exception] =
         return msgspec.convert(data, shape, strict=True)
     except msgspec.ValidationError as failure:
         raise error(message(str(failure), data, shape, where, sep)) from None
+    except UnicodeEncodeError:  # a lone surrogate, as a JSON "\udc80" escape gives
+        path, text = _surrogate(data)
+        raise error(f"{_place(where, sep, path)}: the string {text!r} is not valid Unicode (a lone surrogate)") \
+            from None
+
+
+def _surrogate(data: Any, path: str = "") -> tuple[str, str]:
+    """The path (as messages write it) of the first string in ``data``, a key or a value, that is not
+    valid Unicode, and that string ("" when there is none)."""
+    items = data.items() if isinstance(data, dict) else enumerate(data) if isinstance(data, list) else ()
+    for key, value in items:
+        inner = path + (f".{key}" if isinstance(key, str) else f"[{key}]")
+        if isinstance(key, str) and not _is_unicode(key):
+            return path, key
+        if isinstance(value, str) and not _is_unicode(value):
+            return inner, value
+        found = _surrogate(value, inner)
+        if found[1]:
+            return found
+    return path, ""
+
+
+def _is_unicode(text: str) -> bool:
+    try:
+        text.encode()
+    except UnicodeEncodeError:
+        return False
+    return True
 
 
 def message(text: str, data: Any, shape: Any, where: str = "", sep: str = ".") -> str:

@@ -8,19 +8,21 @@ marked ``xfail`` are failures in etasl/lua (or the core functions it calls) whos
 
 from __future__ import annotations
 
+import json
 import math
 import re
 
 import pytest
 
 from etasl.context import Context
-from etasl.document import dumps, from_document, to_document
+from etasl.document import dumps, from_document, loads, to_document
 from etasl.errors import SerializationError, SpecError
 from etasl.fsm import FsmActionError, RecordingContext, Statechart, build, state, trans
 from etasl.fsm.errors import FsmError, FsmModelError
 from etasl.fsm.loader import load_statechart
 from etasl.fsm.lua_loader import load_lua_statechart
 from etasl.lua import load_lua_files
+from estimator_examples import example
 from test_fuzz import BUILT_STATECHARTS
 
 CHART = 'return rfsm.state{ a = rfsm.state{}, rfsm.trans{ src = "initial", tgt = "a" } }\n'
@@ -187,3 +189,15 @@ def test_an_error_in_a_tail_call_names_the_line_of_the_call(tmp_path):
     with pytest.raises(SpecError) as info:
         load_lua_files([path])
     assert re.match(rf"{re.escape(str(path))}:2: unknown group 'q'", str(info.value)), str(info.value)
+
+
+def test_a_string_with_a_lone_surrogate_is_refused_naming_its_place():
+    # found by benchmarks/fuzz.py: a JSON "\ud800" escape as a variable's weight raised UnicodeEncodeError
+    ctx = Context()
+    example("table").table_model(ctx)
+    document = json.loads(dumps(ctx))
+    document["variables"][-1]["weight"] = "\ud800"
+    last = len(document["variables"]) - 1
+    with pytest.raises(SerializationError, match=re.escape(f"variables[{last}].weight: the string '\\ud800' is "
+                                                           "not valid Unicode (a lone surrogate)")):
+        loads(json.dumps(document))
