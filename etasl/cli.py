@@ -6,6 +6,7 @@ import argparse
 import sys
 from importlib import metadata
 
+from . import plugins
 from .errors import EtaslError
 
 #: Packages outside the core add their subcommands through this entry-point group (pyproject.toml).
@@ -164,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     # --fsm) and a view of each tick (etasl.dashboard: --rerun), as factories of the parsed arguments
     sim.set_defaults(run=_simulate, coordination=None, view=None)
     order = {name: i for i, name in enumerate(COMMAND_ORDER)}
-    for entry in sorted(metadata.entry_points(group=COMMANDS_GROUP), key=lambda e: order.get(e.name, len(order))):
+    for entry in sorted(plugins.entry_points(COMMANDS_GROUP), key=lambda e: order.get(e.name, len(order))):
         try:
             entry.load()(commands)
         except Exception as error:  # one broken package must not take the other commands with it

@@ -24,6 +24,7 @@ from . import checks
 from . import constraints as cons
 from .errors import SpecError
 from .expr import Double, Expr, Frame, Rotation, Twist, Vector, Wrench, constant, derivative
+from .expr.evaluate import dependencies_of
 from .expr.types import type_name
 from .spec import VARIABLE_TYPES, BoxConstraint, InputChannel, JointLimit, Monitor, Spec, Variable
 
@@ -73,7 +74,7 @@ class Context(Spec):
         elif not isinstance(weight, Double):
             raise SpecError(f"{where}: field weight must be a number or a Double expression, got {type_name(weight)}")
         else:
-            self._check_variables_known(weight, f"{where}: field weight")
+            self._check_variables_known((weight, f"{where}: field weight"))
         expr = Double(ca.SX.sym(name))
         self.variables[name] = Variable(name, vartype, initial, weight, expr)
         return expr
@@ -151,13 +152,13 @@ class Context(Spec):
         request = cons.check_request(fields, name, self.groups.current, defaults)
         where = f"Constraint '{name}'"
         rows = cons.expand(request)
-        for row in rows:  # the rows' models and measurements include the targets
-            self._check_variables_known(row.model, where)
-            self._check_variables_known(row.meas, f"{where}: field meas")
-        self._check_variables_known(request.weight, f"{where}: field weight")
-        for side in (request.controller_lower, request.controller_upper):
-            for key, value in side.params.items():
-                self._check_variables_known(value, f"{where}: field {key}")
+        # the rows' models and measurements include the targets
+        self._check_variables_known(*((row.model, where) for row in rows),
+                                    *((row.meas, f"{where}: field meas") for row in rows),
+                                    (request.weight, f"{where}: field weight"),
+                                    *((value, f"{where}: field {key}")
+                                      for side in (request.controller_lower, request.controller_upper)
+                                      for key, value in side.params.items()))
         taken = {r.full_name for r in self.rows} | self.constraint_names
         clash = [r.full_name for r in rows if r.full_name in taken]
         if clash:
@@ -175,12 +176,17 @@ class Context(Spec):
         self._counters[prefix] = self._counters.get(prefix, 0) + 1
         return f"{prefix}{self._counters[prefix]}"
 
-    def _check_variables_known(self, e: Expr, where: str) -> None:
+    def _check_variables_known(self, *checked: tuple[Expr, str]) -> None:
+        """Every variable of the expressions is declared; ``checked`` holds (expression, where it is
+        used) pairs. They are walked as one graph: a walk costs about as much for one as for all."""
         known = set(self.variables) | {s.name() for ch in self.inputs.values() for s in ca.symvar(ch.symbols)}
         known |= {f"start_time:{g}" for g in self.start_times}
-        unknown = sorted(e.dependencies() - known)
-        if unknown:
-            raise SpecError(f"{where}: uses variable(s) {', '.join(unknown)} that are not declared in this context")
+        if dependencies_of(e for e, _ in checked) <= known:
+            return
+        for e, where in checked:
+            unknown = sorted(e.dependencies() - known)
+            if unknown:
+                raise SpecError(f"{where}: uses variable(s) {', '.join(unknown)} that are not declared in this context")
 
     def box_constraint(self, var_name: str, lower: float = -math.inf, upper: float = math.inf, tags: str = "",
                        name: str | None = None) -> None:
@@ -250,7 +256,7 @@ class Context(Spec):
         checks.check_order(low, high, where)
         checks.check_new_monitor(self.monitors, name, self.groups.current, where)
         full = f"{self.groups.current}.{name}"
-        self._check_variables_known(expr, where)
+        self._check_variables_known((expr, where))
         self.monitors.append(Monitor(name, self.groups.current, expr, low, high, actionname, str(argument or "")))
         return full
 
@@ -358,7 +364,7 @@ class Context(Spec):
             raise SpecError(f"setOutputExpression: the name must be a non-empty string, got {type_name(name)}")
         if not isinstance(expr, Expr):
             raise SpecError(f"setOutputExpression '{name}': needs an expression, got {type_name(expr)}")
-        self._check_variables_known(expr, f"output '{name}'")
+        self._check_variables_known((expr, f"output '{name}'"))
         self.outputs[name] = expr
 
     def add_provider(self, provider: Any) -> Any:

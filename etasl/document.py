@@ -60,14 +60,13 @@ import functools
 import json
 import math
 import warnings
-from importlib import metadata
 from typing import Any, Callable, Iterator, TypeVar, overload
 
 import casadi as ca
 import msgspec
 import numpy as np
 
-from . import checks
+from . import checks, plugins
 from . import constraints as cons
 from .constraints import ScalarConstraint
 from .context import INPUT_TYPES, VARIABLE_TYPES, BoxConstraint, Context, Monitor, Variable
@@ -132,7 +131,7 @@ def document_sections() -> dict[str, DocumentSection]:
     """The registered sections by name, in name order (a canonical document lists them so). A section
     whose package fails to import is left out with a warning: documents without it still work."""
     sections = {}
-    for entry in sorted(metadata.entry_points(group=SECTIONS_GROUP), key=lambda e: e.name):
+    for entry in sorted(plugins.entry_points(SECTIONS_GROUP), key=lambda e: e.name):
         try:
             sections[entry.name] = entry.load()
         except Exception as error:

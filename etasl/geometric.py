@@ -24,6 +24,7 @@ from typing import Any
 from . import expr as ex
 from .errors import SpecError
 from .expr import Double, Frame, Vector
+from .expr.prebuilt import prebuilt
 
 #: Below this |cross product| of unit directions, two lines (or planes) count as parallel.
 PARALLEL_TOLERANCE = 1e-8
@@ -203,6 +204,11 @@ def distance_segment_segment(a1: Vector, a2: Vector, b1: Vector, b2: Vector) -> 
     """
     a1, a2 = _vector(a1, "distance_segment_segment() a1"), _vector(a2, "distance_segment_segment() a2")
     b1, b2 = _vector(b1, "distance_segment_segment() b1"), _vector(b2, "distance_segment_segment() b2")
+    return _segment_segment(a1, a2, b1, b2)
+
+
+@prebuilt(Vector, Vector, Vector, Vector)
+def _segment_segment(a1: Vector, a2: Vector, b1: Vector, b2: Vector) -> tuple[Double, Vector, Vector]:
     d1, d2, r = a2 - a1, b2 - b1, a1 - b1
     d1d1, d2d2, d1d2 = ex.squared_norm(d1), ex.squared_norm(d2), ex.dot(d1, d2)
     n = ex.cross(d1, d2)

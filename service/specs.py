@@ -15,10 +15,10 @@ from __future__ import annotations
 import functools
 import tempfile
 from dataclasses import replace
-from importlib import metadata
 from pathlib import Path
 from typing import Any, Collection, Mapping, Sequence
 
+from etasl import plugins
 from etasl.context import Context
 from etasl.crospi import SERVICE_HINTS, CrospiSetup, PackagePath, Setup, Skill, parse_json
 from etasl.errors import SpecError
@@ -34,7 +34,7 @@ UPLOAD_FILES_GROUP = "etasl.upload_files"
 
 @functools.cache
 def upload_plugins() -> tuple[Any, ...]:
-    return tuple(entry.load() for entry in sorted(metadata.entry_points(group=UPLOAD_FILES_GROUP),
+    return tuple(entry.load() for entry in sorted(plugins.entry_points(UPLOAD_FILES_GROUP),
                                                   key=lambda e: e.name))
 
 

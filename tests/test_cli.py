@@ -52,10 +52,10 @@ def test_a_broken_command_package_leaves_the_other_commands_working(monkeypatch,
 
     import etasl.cli as cli
 
-    real = metadata.entry_points
+    real = cli.plugins.entry_points
     broken = metadata.EntryPoint(name="broken", value="etasl_no_such_package:add", group=cli.COMMANDS_GROUP)
-    monkeypatch.setattr(cli.metadata, "entry_points",
-                        lambda group: [*real(group=group), broken] if group == cli.COMMANDS_GROUP else real(group=group))
+    monkeypatch.setattr(cli.plugins, "entry_points",
+                        lambda group: [*real(group), broken] if group == cli.COMMANDS_GROUP else real(group))
     parser = cli.build_parser()
     assert "the commands of etasl_no_such_package:add are not available" in capsys.readouterr().err
     assert parser.parse_args(["simulate", "x.py"]).spec == ["x.py"]

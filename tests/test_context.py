@@ -157,7 +157,8 @@ def test_undeclared_variable_in_any_field_is_refused(ctx, q, field):
     fields = {"name": "c", "expr": q, field: ghost()}
     if field == "meas":
         fields = {"name": "c", "model": q, "meas": q + ghost()}
-    refused(lambda: ctx.constraint(**fields), "'c'", "ghost")
+    named = {"meas": "field meas", "weight": "field weight", "K": "field K"}.get(field, "'c'")
+    refused(lambda: ctx.constraint(**fields), "'c'", "ghost", named)  # checked at once, named by field
     assert ctx.rows == []
 
 

@@ -128,3 +128,11 @@ def test_the_checker_sees_absolute_relative_and_late_imports():
     assert imported_packages("from .dashboard import Dashboard\n", ["etasl"]) == {"dashboard"}
     assert kind_of_file(ROOT / "etasl" / "pbd" / "task.py", "etasl") == "pbd"
     assert kind_of_file(ROOT / "etasl" / "lua" / "api.py", "etasl") == "core"
+
+
+@pytest.mark.parametrize("group", ["etasl.commands", "etasl.lua_libraries", "etasl.document_sections",
+                                   "etasl.upload_files", "etasl.lua_functions", "etasl.no_such_group"])
+def test_the_entry_points_read_once_are_the_installed_ones(group):
+    from etasl import plugins
+
+    assert sorted(plugins.entry_points(group)) == sorted(metadata.entry_points(group=group))

@@ -83,8 +83,7 @@ def distance_between(ctx: Any, frame1: Any, shape1: Shape, radius1: float, margi
     m1, m2 = _nonnegative(margin1, "margin1", where), _nonnegative(margin2, "margin2", where)
     if frame1.is_constant() and frame2.is_constant():  # nothing moves: the distance is a number
         return Double(_fixed_distance(frame1, shape1, frame2, shape2) - _offset(r1, r2, shape1, shape2))
-    ctx._check_variables_known(frame1, f"{where}: frame1")
-    ctx._check_variables_known(frame2, f"{where}: frame2")
+    ctx._check_variables_known((frame1, f"{where}: frame1"), (frame2, f"{where}: frame2"))
     provider = _provider_of(ctx)
     name = f"collision{len(provider.pairs) + 1}"
     normal, point1, point2 = (ctx.create_input_channel_vector(f"{CHANNEL_PREFIX}{name}:{c}", d)

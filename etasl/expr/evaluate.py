@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import SpecError
-from .types import Aux, Double, Expr, Frame, Quaternion, Rotation, Twist, Vector
+from .types import Aux, Double, Expr, Frame, Quaternion, Rotation, Twist, Vector, merge_aux
 
 
 def expand_aux(sx: ca.SX, aux: tuple[Aux, ...], frozen: Mapping[str, np.ndarray] | None = None) -> ca.SX:
@@ -34,6 +34,15 @@ def variable_symbols(sx: ca.SX) -> list[ca.SX]:
 
 def dependencies(e: Expr) -> set[str]:
     return {s.name() for s in variable_symbols(expand_aux(e.sx, e.aux))}
+
+
+def dependencies_of(expressions: Iterable[Expr]) -> set[str]:
+    """The variables all the expressions depend on, found in one walk of their graphs."""
+    expressions = list(expressions)
+    if len(expressions) == 1:
+        return dependencies(expressions[0])
+    sx = ca.veccat(*(e.sx for e in expressions))
+    return {s.name() for s in variable_symbols(expand_aux(sx, merge_aux(*(e.aux for e in expressions))))}
 
 
 def _name_of(key) -> str:

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..errors import ExpressionTypeError, SpecError
 from .operators import pos_of, rot_of, wrap
+from .prebuilt import prebuilt
 from .types import (
     Aux,
     Double,
@@ -192,43 +193,43 @@ def construct_rotation_from_vectors(u1: Vector, u2: Vector, u3: Vector) -> Rotat
 # --- Double functions --------------------------------------------------------------------------
 
 
-def _unary(fn, name: str):
+def _unary(op: int, name: str):
     def apply(d: Any) -> Double:
         x = as_double(d, f"{name}() argument")
-        return wrap(Double, fn(x.sx), x)
+        return wrap(Double, ca.SX.unary(op, x.sx), x)  # one SX operation (see operators.py)
 
     apply.__name__ = name
     apply.__doc__ = f"{name} of a Double expression."
     return apply
 
 
-sin = _unary(ca.sin, "sin")
-cos = _unary(ca.cos, "cos")
-tan = _unary(ca.tan, "tan")
-asin = _unary(ca.asin, "asin")
-acos = _unary(ca.acos, "acos")
-atan = _unary(ca.atan, "atan")
-_exp = _unary(ca.exp, "exp")
-_log = _unary(ca.log, "log")
-sqrt = _unary(ca.sqrt, "sqrt")
-abs = _unary(ca.fabs, "abs")  # noqa: A001 - the eTaSL name
-sqr = _unary(lambda x: x * x, "sqr")
+sin = _unary(ca.OP_SIN, "sin")
+cos = _unary(ca.OP_COS, "cos")
+tan = _unary(ca.OP_TAN, "tan")
+asin = _unary(ca.OP_ASIN, "asin")
+acos = _unary(ca.OP_ACOS, "acos")
+atan = _unary(ca.OP_ATAN, "atan")
+_exp = _unary(ca.OP_EXP, "exp")
+_log = _unary(ca.OP_LOG, "log")
+sqrt = _unary(ca.OP_SQRT, "sqrt")
+abs = _unary(ca.OP_FABS, "abs")  # noqa: A001 - the eTaSL name
+sqr = _unary(ca.OP_SQ, "sqr")
 
 
 def atan2(y: Any, x: Any) -> Double:
     """Angle of (x, y) in ]-pi, pi]."""
     a, b = as_double(y, "atan2() y"), as_double(x, "atan2() x")
-    return wrap(Double, ca.atan2(a.sx, b.sx), a, b)
+    return wrap(Double, ca.SX.binary(ca.OP_ATAN2, a.sx, b.sx), a, b)
 
 
 def minimum(a: Any, b: Any) -> Double:
     x, y = as_double(a, "minimum() argument"), as_double(b, "minimum() argument")
-    return wrap(Double, ca.fmin(x.sx, y.sx), x, y)
+    return wrap(Double, ca.SX.binary(ca.OP_FMIN, x.sx, y.sx), x, y)
 
 
 def maximum(a: Any, b: Any) -> Double:
     x, y = as_double(a, "maximum() argument"), as_double(b, "maximum() argument")
-    return wrap(Double, ca.fmax(x.sx, y.sx), x, y)
+    return wrap(Double, ca.SX.binary(ca.OP_FMAX, x.sx, y.sx), x, y)
 
 
 def saturate(d: Any, lower: Any, upper: Any) -> Double:
@@ -388,6 +389,12 @@ coord_z = _coordinate(2, "coord_z")
 # --- Rotation and Frame -----------------------------------------------------------------------
 
 
+@prebuilt(Frame)
+def _inverse_frame(x: Frame) -> Frame:
+    rt = rot_of(x).T
+    return wrap(Frame, ca.horzcat(rt, -ca.mtimes(rt, pos_of(x))), x)
+
+
 @overload
 def inv(x: Rotation) -> Rotation: ...
 @overload
@@ -401,8 +408,7 @@ def inv(x: Expr) -> Expr:
     if isinstance(x, Rotation):
         return wrap(Rotation, x.sx.T, x)
     if isinstance(x, Frame):
-        rt = rot_of(x).T
-        return wrap(Frame, ca.horzcat(rt, -ca.mtimes(rt, pos_of(x))), x)
+        return _inverse_frame(x)
     if isinstance(x, Quaternion):
         conj = ca.vertcat(x.sx[0], -x.sx[1:])
         return wrap(Quaternion, conj / ca.dot(x.sx, x.sx), x)

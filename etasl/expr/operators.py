@@ -11,6 +11,7 @@ from typing import Any, TypeVar
 
 import casadi as ca
 
+from .prebuilt import prebuilt
 from .types import (
     BINARY_OPERATORS,
     NEGATE,
@@ -50,16 +51,21 @@ def register(op: str, left: type[Expr], right: type[Expr]):
     return decorate
 
 
+# One SX operation each. The SX operators and ca.plus, ca.times, ... first resolve the bindings'
+# overloads: about 17 µs a call here, against 3 for SX.binary and SX.unary.
+_binary, _unary = ca.SX.binary, ca.SX.unary
+
+
 def _elementwise(cls: type[Expr]) -> None:
-    BINARY_OPERATORS[("+", cls.TYPE, cls.TYPE)] = lambda a, b: wrap(cls, a.sx + b.sx, a, b)
-    BINARY_OPERATORS[("-", cls.TYPE, cls.TYPE)] = lambda a, b: wrap(cls, a.sx - b.sx, a, b)
-    NEGATE[cls.TYPE] = lambda a: wrap(cls, -a.sx, a)
+    BINARY_OPERATORS[("+", cls.TYPE, cls.TYPE)] = lambda a, b: wrap(cls, _binary(ca.OP_ADD, a.sx, b.sx), a, b)
+    BINARY_OPERATORS[("-", cls.TYPE, cls.TYPE)] = lambda a, b: wrap(cls, _binary(ca.OP_SUB, a.sx, b.sx), a, b)
+    NEGATE[cls.TYPE] = lambda a: wrap(cls, _unary(ca.OP_NEG, a.sx), a)
 
 
 def _scalable(cls: type[Expr]) -> None:
-    BINARY_OPERATORS[("*", cls.TYPE, "Double")] = lambda a, s: wrap(cls, a.sx * s.sx, a, s)
-    BINARY_OPERATORS[("*", "Double", cls.TYPE)] = lambda s, a: wrap(cls, s.sx * a.sx, s, a)
-    BINARY_OPERATORS[("/", cls.TYPE, "Double")] = lambda a, s: wrap(cls, a.sx / s.sx, a, s)
+    BINARY_OPERATORS[("*", cls.TYPE, "Double")] = lambda a, s: wrap(cls, _binary(ca.OP_MUL, a.sx, s.sx), a, s)
+    BINARY_OPERATORS[("*", "Double", cls.TYPE)] = lambda s, a: wrap(cls, _binary(ca.OP_MUL, s.sx, a.sx), s, a)
+    BINARY_OPERATORS[("/", cls.TYPE, "Double")] = lambda a, s: wrap(cls, _binary(ca.OP_DIV, a.sx, s.sx), a, s)
 
 
 for _cls in (Double, Vector, Twist, Wrench, Quaternion):
@@ -67,8 +73,8 @@ for _cls in (Double, Vector, Twist, Wrench, Quaternion):
 for _cls in (Vector, Twist, Wrench, Quaternion):
     _scalable(_cls)
 
-BINARY_OPERATORS[("*", "Double", "Double")] = lambda a, b: wrap(Double, a.sx * b.sx, a, b)
-BINARY_OPERATORS[("/", "Double", "Double")] = lambda a, b: wrap(Double, a.sx / b.sx, a, b)
+BINARY_OPERATORS[("*", "Double", "Double")] = lambda a, b: wrap(Double, _binary(ca.OP_MUL, a.sx, b.sx), a, b)
+BINARY_OPERATORS[("/", "Double", "Double")] = lambda a, b: wrap(Double, _binary(ca.OP_DIV, a.sx, b.sx), a, b)
 
 
 @register("*", Vector, Vector)
@@ -96,7 +102,9 @@ def _rot_wrench(r: Rotation, w: Wrench) -> Wrench:
     return wrap(Wrench, ca.vertcat(ca.mtimes(r.sx, w.sx[:3]), ca.mtimes(r.sx, w.sx[3:])), r, w)
 
 
+# The frame products are prebuilt: one CasADi call each instead of 10 to 40 (see prebuilt.py).
 @register("*", Frame, Frame)
+@prebuilt(Frame, Frame)
 def _frame_frame(a: Frame, b: Frame) -> Frame:
     r = ca.mtimes(rot_of(a), rot_of(b))
     p = ca.mtimes(rot_of(a), pos_of(b)) + pos_of(a)
@@ -104,11 +112,13 @@ def _frame_frame(a: Frame, b: Frame) -> Frame:
 
 
 @register("*", Frame, Vector)
+@prebuilt(Frame, Vector)
 def _frame_vec(f: Frame, v: Vector) -> Vector:
     return wrap(Vector, ca.mtimes(rot_of(f), v.sx) + pos_of(f), f, v)
 
 
 @register("*", Frame, Twist)
+@prebuilt(Frame, Twist)
 def _frame_twist(f: Frame, t: Twist) -> Twist:
     rot = ca.mtimes(rot_of(f), t.sx[3:])
     vel = ca.mtimes(rot_of(f), t.sx[:3]) + ca.cross(pos_of(f), rot)
@@ -116,6 +126,7 @@ def _frame_twist(f: Frame, t: Twist) -> Twist:
 
 
 @register("*", Frame, Wrench)
+@prebuilt(Frame, Wrench)
 def _frame_wrench(f: Frame, w: Wrench) -> Wrench:
     force = ca.mtimes(rot_of(f), w.sx[:3])
     torque = ca.mtimes(rot_of(f), w.sx[3:]) + ca.cross(pos_of(f), force)

@@ -22,6 +22,7 @@ import numpy as np
 import etasl.expr as ex
 import etasl.geometric as geometric
 
+from .. import plugins
 from ..errors import SpecError
 from ..expr import EXPRESSION_TYPES, Expr
 from ..expr.types import binary, negate
@@ -325,7 +326,7 @@ class LuaLibrary:
 def plugin_libraries() -> dict[str, "LuaLibrary | str"]:
     """The installed plug-in libraries by name; one that cannot be loaded is the message why."""
     found: dict[str, LuaLibrary | str] = {}
-    for entry in metadata.entry_points(group=LIBRARY_GROUP):
+    for entry in plugins.entry_points(LIBRARY_GROUP):
         try:
             library = entry.load()
         except Exception as error:  # a broken package must not take the other libraries with it
@@ -346,7 +347,7 @@ def _extension_functions() -> dict[str, Callable[..., Any]]:
 
         return run
 
-    return {entry.name: lazy(entry) for entry in metadata.entry_points(group=EXTENSION_GROUP)}
+    return {entry.name: lazy(entry) for entry in plugins.entry_points(EXTENSION_GROUP)}
 
 
 def _urdf_expr(dt: float | None = None, K_limits: float | None = None, velocity_scale: float | None = None) -> UrdfExpr:

@@ -177,8 +177,7 @@ def supervise(ctx: Any, trajectory: DemonstratedTrajectory, executed: Vector | S
     if len(parts) != trajectory.components[0].dof:
         raise SpecError(f"{where}: executed has {len(parts)} value(s); the model has "
                         f"{trajectory.components[0].dof} dof")
-    for part in parts:
-        ctx._check_variables_known(part, f"{where}: executed")
+    ctx._check_variables_known(*((part, f"{where}: executed") for part in parts))
     Supervisor(trajectory, lambda c: (), period, probability)  # checks the options now, at the spec
     return ctx.add_provider(Supervision(trajectory, tuple(parts), float(period), float(probability)))
 
