@@ -64,7 +64,7 @@ def build_context():
 def qp_size(controller: TaskController) -> dict[str, int]:
     p = controller.problem()
     return {"columns": len(p.columns), "variables": p.n_variables, "hard_rows": p.hard.size,
-            "soft_equality_rows": p.eq.size, "soft_inequality_rows": p.ineq.size}
+            "folded_rows": p.folded.size, "slacked_rows": p.slacked.size}
 
 
 def prepared_controller(backend: str, native: bool) -> tuple[TaskController, dict]:

@@ -21,7 +21,7 @@ from .groups import ROOT
 from .inputs import input_components, input_limits, limit_of
 from .run import Run
 from .solver.diagnosis import explain_failure, numerical_fault
-from .solver.formulation import CompiledProblem, all_aux, compile_problem
+from .solver.formulation import SOFT_EQUALITIES, CompiledProblem, all_aux, compile_problem
 from .solver.layout import StateLayout, build_layout, initial_state
 from .solver.native import STEP_SOLVED, NativeBuild, NativeStep, build_in_background
 from .solver.qp import DaqpBackend, make_backend
@@ -47,8 +47,14 @@ class ControllerSettings:
     init_convergence: float = 1e-4
     native: bool = False  # build generated C code for each active set in the background
     input_limits: Mapping[str, Any] = field(default_factory=dict)
+    #: soft equality rows on several variables: "fold" into H, "slack", or "auto": the cheaper (see
+    #: etasl.solver.formulation); the QP's solution is the same
+    soft_equalities: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.soft_equalities not in SOFT_EQUALITIES:
+            raise SpecError(f"controller setting soft_equalities = {self.soft_equalities!r}; valid: "
+                            f"{', '.join(SOFT_EQUALITIES)}")
         object.__setattr__(self, "input_limits", input_limits(self.input_limits, "controller setting input_limits"))
         for name in ("regularization", "init_duration", "init_sample_time", "init_convergence"):
             value = getattr(self, name)
@@ -262,7 +268,8 @@ class TaskController:
             monitors = [m for m in self.spec.monitors if m.group in active]
             columns = set(self.robot_names) | set(self.feature_names)
             problem = compile_problem(self.spec, self.layout, rows, monitors, list(self.spec.outputs.values()), columns,
-                                      self.mu, active=active, cse=None if self.settings.native else True)
+                                      self.mu, active=active, cse=None if self.settings.native else True,
+                                      soft_equalities=self.settings.soft_equalities)
             problem.use_state(self.z)
             self._routes[id(problem)] = self._velocity_routes(problem)
             self._problems[active] = problem
@@ -324,7 +331,8 @@ class TaskController:
         if not rows or not self.feature_names:
             return InitializationResult(0, True, 0.0)
         problem = compile_problem(self.spec, self.layout, rows, [], [], set(self.feature_names), self.mu,
-                                  active=self.run.active, all_soft=True, cse=False)
+                                  active=self.run.active, all_soft=True, cse=False,
+                                  soft_equalities=self.settings.soft_equalities)
         return self._iterate_initialization(problem)
 
     def _iterate_initialization(self, problem: CompiledProblem) -> InitializationResult:

@@ -10,17 +10,21 @@ rho K e with rho = (w + mu)|J|^2 / ((w + mu)|J|^2 + mu); a hard row moves it at 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from etasl.context import Context
 from etasl.controller import ControllerSettings, TaskController, TickResult
+from etasl.errors import SpecError
 from etasl.expr import cos, frame, rot_z, sin, vector
 from etasl.sim import simulate
+from etasl.specfile import load_spec_files
 
 DT = 0.01
 MU = 1e-4  # the default regularization
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 def controller(ctx: Context, **settings) -> TaskController:
@@ -703,14 +707,18 @@ def test_unknown_input_or_variable_is_refused():
         c.value_of("nosuch")
 
 
-def test_compiled_objective_matches_its_closed_form():
-    """H = mu W_var + J^T (W_eq + mu) J (slack block diag(w_ineq + mu)), g = -J^T (W_eq + mu) b."""
+def _two_equalities_and_a_limit() -> Context:
     ctx = Context()
     q = [ctx.variable(f"q{i}", vartype="robot", initial=0.1 * (i + 1), weight=w) for i, w in enumerate((1.0, 2.0, 0.5))]
     ctx.constraint(name="e1", expr=2.0 * q[0] - q[1], target=1.0, weight=2.0, K=3.0)
     ctx.constraint(name="e2", expr=q[1] + 3.0 * q[2], target=-1.0, weight=0.5, K=5.0)
     ctx.constraint(name="limit", expr=q[0], target_upper=0.05, weight=7.0)
-    c = controller(ctx)
+    return ctx
+
+
+def test_compiled_objective_matches_its_closed_form():
+    """H = mu W_var + J^T (W_eq + mu) J (slack block diag(w_ineq + mu)), g = -J^T (W_eq + mu) b."""
+    c = controller(_two_equalities_and_a_limit(), soft_equalities="fold")
     p = c.problem()
     p.evaluate(c.z)
     J = np.array([[2.0, -1.0, 0.0], [0.0, 1.0, 3.0]])
@@ -725,3 +733,38 @@ def test_compiled_objective_matches_its_closed_form():
     np.testing.assert_allclose(p.H, H, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(p.g, g, rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(p.A, [[1.0, 0.0, 0.0, 1.0]])  # the soft inequality row with its slack
+
+
+def test_slacked_soft_equalities_match_their_closed_form():
+    """Slacked, each soft equality is a row J x + eps = b with its slack's weight on H's diagonal:
+    H = diag(mu W_var, W_eq + mu, w_ineq + mu), g = 0, A = [J I 0; limit row 0 1]."""
+    c = controller(_two_equalities_and_a_limit(), soft_equalities="slack")
+    p = c.problem()
+    p.evaluate(c.z)
+    z = np.array([0.1, 0.2, 0.3])
+    b = np.array([3.0 * (1.0 - (2 * z[0] - z[1])), 5.0 * (-1.0 - (z[1] + 3 * z[2]))])
+    assert (p.folded.names, p.slacked.names) == ((), ("global.e1", "global.e2", "global.limit"))
+    np.testing.assert_allclose(p.H, np.diag([MU, 2 * MU, 0.5 * MU, 2.0 + MU, 0.5 + MU, 7.0 + MU]), rtol=1e-12)
+    np.testing.assert_array_equal(p.g, np.zeros(6))
+    np.testing.assert_array_equal(p.A, [[2, -1, 0, 1, 0, 0], [0, 1, 3, 0, 1, 0], [1, 0, 0, 0, 0, 1]])
+    np.testing.assert_allclose(p.lower[6:8], b, rtol=1e-12)
+    np.testing.assert_allclose(p.upper[6:8], b, rtol=1e-12)
+
+
+def test_folded_and_slacked_soft_equalities_give_the_same_motion():
+    """The same QP either way: 50 ticks of the positioning example (joint limits, a soft distance)
+    agree. With DAQP: an active-set solver's solution is exact (PIQP's differs by up to 1e-2 in
+    the directions only the regularization weighs, whichever the formulation)."""
+    velocities = {}
+    for choice in ("fold", "slack"):
+        c = controller(load_spec_files([EXAMPLES / "fsm" / "positioning.py"]), soft_equalities=choice)
+        c.activate_cmd("+going_to_pos1")
+        velocities[choice] = np.array([step(c).joint_velocities for _ in range(50)])
+        assert (c.problem().slacked.size > 0) == (choice == "slack")
+    assert np.abs(velocities["fold"]).max() > 0.01  # the robot moves
+    np.testing.assert_allclose(velocities["slack"], velocities["fold"], atol=1e-6)
+
+
+def test_an_unknown_soft_equality_choice_is_refused():
+    with pytest.raises(SpecError, match="soft_equalities = 'merge'; valid: auto, fold, slack"):
+        ControllerSettings(soft_equalities="merge")

@@ -304,7 +304,7 @@ def test_joint_limits_add_no_rows_and_survive_deactivating_every_group():
     c = TaskController(ctx)
     c.activate_cmd("-* +task")  # the original's -* removes the user's groups, not the robot's limits
     problem = c.problem()
-    assert problem.hard.size == 0 and problem.ineq.size == 0 and len(ctx.rows) == 1  # the task's own row
+    assert problem.hard.size == 0 and problem.slacked.size == 0 and len(ctx.rows) == 1  # the task's own row
     positions = [c.value_of("panda_joint1")]
     for _ in range(400):
         run(c, 1)

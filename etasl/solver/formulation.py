@@ -6,10 +6,15 @@ so   J_i x  in  [ c_lower(tl - meas) - de/dt ,  c_upper(tu - meas) - de/dt ]   w
     minimize   1/2 mu x^T W_var x + 1/2 sum_soft (w_i + mu) eps_i^2
     subject to hard rows (priority 0, 1):      lower <= J x <= upper
                soft inequality rows:            lower <= J x + eps <= upper
-               soft equality rows:              J x + eps = b       (eps eliminated: folded into the cost)
+               soft equality rows:              J x + eps = b
                box constraints, robot limits:   lb <= x <= ub
 
-Folding soft equalities leaves slack variables only for soft inequalities, so the QP has few variables.
+A soft equality row is either *folded*, its eps = b - J x eliminated into the cost (H gains
+J^T (w + mu) J), or *slacked*, kept as a row with a slack variable as the soft inequalities are.
+Folding keeps the QP small; slacking keeps H diagonal, which the solver factors in O(n) instead of
+O(n^3). A row on one variable (a joint's posture) is always folded: it adds to H's diagonal only.
+The others are slacked when that is cheaper by the operation count of ``_slack_is_cheaper``: many
+variables and few rows (a 48-joint chain with two pose goals) slack; few variables and many rows fold.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from .layout import StateLayout, refuse_uncertainty_features
 from .native import NativeBuild, NativeStep
 
 
+SOFT_EQUALITIES = ("auto", "fold", "slack")  # see compile_problem
 CSE_INSTRUCTIONS = 16_000  # see compile_problem (the demonstrator has 8,530 unmerged)
 
 
@@ -48,10 +54,10 @@ class RowBlock:
 class CompiledProblem:
     """QP data for one active set: call :meth:`evaluate` with z, then read the views.
 
-    The QP variables are x = (column velocities (n), soft-inequality slacks (mi)); the QP is
+    The QP variables are x = (column velocities (n), slacks of the slacked rows (mi)); the QP is
     min 1/2 x^T H x + g^T x subject to ``lower <= (x; A x) <= upper``. Refreshed by each evaluate:
-    ``H`` ((n + mi) x (n + mi)), ``g`` (n + mi), ``A`` ((mh + mi) x (n + mi): hard rows, then soft
-    inequality rows with their slack columns), ``lower``/``upper`` (stacked simple bounds then row
+    ``H`` ((n + mi) x (n + mi)), ``g`` (n + mi), ``A`` ((mh + mi) x (n + mi): hard rows, then the
+    slacked rows with their slack columns), ``lower``/``upper`` (stacked simple bounds then row
     bounds, n + mi + mh + mi), ``monitor_values``, ``output_values``: views of the compiled
     function's output buffer (H and A filled from it when there are slacks, see ``_make_views``).
     """
@@ -61,9 +67,9 @@ class CompiledProblem:
                  weighed: tuple[str, ...] = ()):
         self.function = function
         self.columns = columns
-        self.hard, self.eq, self.ineq = blocks["hard"], blocks["eq"], blocks["ineq"]
+        self.hard, self.folded, self.slacked = blocks["hard"], blocks["folded"], blocks["slacked"]
         self.monitors = monitors
-        self.rows = rows  # in QP order: hard, soft equality, soft inequality (for error reports)
+        self.rows = rows  # in QP order: hard, folded, slacked (for error reports)
         self.weighed = weighed  # the rows whose weight is an expression, checked each tick (row_weights)
         self.may_fault = bool(weighed or monitors)  # else numerical_fault has nothing to look at
         self.z = np.zeros(function.size1_in(0))
@@ -112,22 +118,21 @@ class CompiledProblem:
 
     def _bound_step(self, library: ctypes.CDLL) -> NativeStep:
         o = self._offsets
-        sizes = (len(self.columns), self.ineq.size, self.hard.size, len(self.monitors), len(self.weighed))
+        sizes = (len(self.columns), self.slacked.size, self.hard.size, len(self.monitors), len(self.weighed))
         offsets = tuple(o[k] for k in ("_h_velocity", "_slack_weights", "g", "_row_jacobian", "lower", "upper",
                                        "monitor_values", "row_weights"))
         return NativeStep(library, self.z, self.out, self.H, self.A, self.x, sizes, offsets)
 
     @property
     def n_variables(self) -> int:
-        return len(self.columns) + self.ineq.size
+        return len(self.columns) + self.slacked.size
 
     def _make_views(self, output_sizes: list[int]) -> None:
         """Views of the output: the velocity block of H, the slack weights, g, the rows' Jacobian
-        (hard rows, then soft inequality rows), bounds, monitors, outputs. Without soft inequalities
-        H and A are those views themselves; with them, H and A are arrays of their own that
-        ``evaluate`` fills: their slack parts would make the output grow with the square of the
-        number of soft inequalities."""
-        n, mi, m = len(self.columns), self.ineq.size, self.hard.size + self.ineq.size
+        (hard rows, then slacked rows), bounds, monitors, outputs. Without slacked rows H and A are
+        those views themselves; with them, H and A are arrays of their own that ``evaluate`` fills:
+        their slack parts would make the output grow with the square of the number of slacked rows."""
+        n, mi, m = len(self.columns), self.slacked.size, self.hard.size + self.slacked.size
         nx = n + mi
         shapes = [("_h_velocity", (n, n)), ("_slack_weights", (mi,)), ("g", (nx,)), ("_row_jacobian", (m, n)),
                   ("lower", (nx + m,)), ("upper", (nx + m,)), ("monitor_values", (len(self.monitors),)),
@@ -146,7 +151,7 @@ class CompiledProblem:
             self.H, self.A = self._h_velocity, self._row_jacobian
             return
         self.H, self.A = np.zeros((nx, nx)), np.zeros((m, nx))
-        self.A[self.hard.size:, n:] = np.eye(mi)  # each soft inequality row has its own slack
+        self.A[self.hard.size:, n:] = np.eye(mi)  # each slacked row has its own slack
 
     def evaluate(self, z: np.ndarray) -> None:
         if self.pending:
@@ -154,7 +159,7 @@ class CompiledProblem:
         if z is not self.z:
             self.z[:] = z
         self._call()
-        if self.ineq.size:
+        if self.slacked.size:
             n = len(self.columns)
             self.H[:n, :n] = self._h_velocity
             self.H.flat[n * (self.H.shape[0] + 1)::self.H.shape[0] + 1] = self._slack_weights
@@ -170,7 +175,8 @@ def _decision_columns(rows: list[ScalarConstraint], layout: StateLayout, allowed
 
 def compile_problem(spec: Spec, layout: StateLayout, rows: list[ScalarConstraint], monitors: list[Monitor],
                     outputs: list[Expr], columns_from: set[str], regularization: float,
-                    active: frozenset[str] = frozenset(), all_soft: bool = False, cse: bool | None = True) -> CompiledProblem:
+                    active: frozenset[str] = frozenset(), all_soft: bool = False, cse: bool | None = True,
+                    soft_equalities: str = "auto") -> CompiledProblem:
     """Builds the one CasADi function that gives all QP data, monitor values and outputs of a tick.
 
     ``regularization`` is mu of the objective (see the module docstring): H and g are outputs of
@@ -179,6 +185,8 @@ def compile_problem(spec: Spec, layout: StateLayout, rows: list[ScalarConstraint
 
     ``columns_from`` limits the decision variables (e.g. features only, for initialization);
     ``all_soft`` makes every row soft (initialization treats priority-0 rows as soft).
+    ``soft_equalities``: the soft equality rows on several variables are folded (``"fold"``),
+    slacked (``"slack"``) or, with ``"auto"``, whichever costs fewer operations.
     make_constant nodes are expanded after differentiation; initial_value nodes stay symbols of z
     (the controller freezes their values).
 
@@ -197,21 +205,28 @@ def compile_problem(spec: Spec, layout: StateLayout, rows: list[ScalarConstraint
     x = ca.vertcat(*(spec.variables[c].symbol for c in columns)) if columns else ca.SX(0, 1)
     w, wdot = layout.timed_symbols()
 
-    blocks: dict[str, list[ScalarConstraint]] = {"hard": [], "eq": [], "ineq": []}
+    hard: list[ScalarConstraint] = []
+    equalities: list[ScalarConstraint] = []
+    inequalities: list[ScalarConstraint] = []
     for row in rows:
         soft = all_soft or row.priority == 2
-        kind = "hard" if not soft else ("eq" if row.is_equality else "ineq")
-        blocks[kind].append(row)
-
-    def stacked(kind: str):
-        return _rows_data(blocks[kind], x, w, wdot)
+        (hard if not soft else equalities if row.is_equality else inequalities).append(row)
 
     var_weight = ca.vertcat(*(spec.variables[c].weight.sx for c in columns)) if columns else ca.SX(0, 1)
-    h_jac, h_low, h_high, _ = stacked("hard")
-    e_jac, e_low, _, e_weight = stacked("eq")
-    i_jac, i_low, i_high, i_weight = stacked("ineq")
+    h_jac, h_low, h_high, _ = _rows_data(hard, x, w, wdot)
+    e_jac, e_low, _, e_weight = _rows_data(equalities, x, w, wdot)
+    i_jac, i_low, i_high, i_weight = _rows_data(inequalities, x, w, wdot)
+    fold = _rows_to_fold(e_jac, len(hard) + len(inequalities), soft_equalities)
+    if not all(fold):  # the slacked equalities go before the inequalities, with lower = upper = b
+        kept, moved = [i for i, f in enumerate(fold) if f], [i for i, f in enumerate(fold) if not f]
+        inequalities = [equalities[i] for i in moved] + inequalities
+        i_jac, i_weight = ca.vertcat(e_jac[moved, :], i_jac), ca.vertcat(e_weight[moved, :], i_weight)
+        i_low, i_high = ca.vertcat(e_low[moved, :], i_low), ca.vertcat(e_low[moved, :], i_high)
+        equalities = [equalities[i] for i in kept]
+        e_jac, e_low, e_weight = e_jac[kept, :], e_low[kept, :], e_weight[kept, :]
+    blocks = {"hard": hard, "folded": equalities, "slacked": inequalities}
     velocity_hessian, gradient = _objective(var_weight, e_jac, e_low, e_weight, regularization)
-    mi = len(blocks["ineq"])
+    mi = len(inequalities)
     slack_weights = i_weight + regularization
     row_jacobian = ca.vertcat(h_jac, i_jac)
     box_lower, box_upper = _simple_bounds(spec, columns, active)
@@ -220,7 +235,7 @@ def compile_problem(spec: Spec, layout: StateLayout, rows: list[ScalarConstraint
     upper = ca.vertcat(box_upper, no_bound, h_high, i_high)
     monitor_values = ca.vertcat(*(m.expr.sx for m in monitors)) if monitors else ca.SX(0, 1)
     output_values = ca.vertcat(*(ca.vec(o.sx) for o in outputs)) if outputs else ca.SX(0, 1)
-    ordered = blocks["hard"] + blocks["eq"] + blocks["ineq"]
+    ordered = hard + equalities + inequalities
     weighed = [r for r in ordered if r.priority == 2 and not all_soft and not r.weight.is_constant()]
     row_weights = ca.vertcat(*(r.weight.sx for r in weighed)) if weighed else ca.SX(0, 1)
     flat = ca.vertcat(ca.vec(velocity_hessian.T), slack_weights, gradient, ca.SX(mi, 1), ca.vec(row_jacobian.T),
@@ -236,6 +251,32 @@ def compile_problem(spec: Spec, layout: StateLayout, rows: list[ScalarConstraint
     sizes = [o.sx.numel() for o in outputs]
     return CompiledProblem(function, columns, names, monitors, sizes, tuple(ordered),
                            tuple(r.full_name for r in weighed))
+
+
+def _rows_to_fold(jacobian: ca.SX, other_rows: int, choice: str) -> list[bool]:
+    """For each soft equality row (its Jacobian's rows), whether it is folded into H (see the module
+    docstring); ``other_rows``: the hard and soft inequality rows; ``choice``: fold, slack or auto."""
+    if jacobian.size1() == 0:
+        return []
+    row_of_nonzero = np.array(jacobian.sparsity().get_triplet()[0], dtype=int)
+    single = np.bincount(row_of_nonzero, minlength=jacobian.size1()) <= 1
+    if choice == "auto":
+        choice = "slack" if _slack_is_cheaper(jacobian.size2(), int((~single).sum()), other_rows) else "fold"
+    return list(single | (choice == "fold"))
+
+
+def _slack_is_cheaper(n: int, rows: int, other_rows: int) -> bool:
+    """Whether slacking ``rows`` soft equalities of several of the n variables costs a tick fewer
+    floating-point operations than folding them (counted for DAQP's dense factorization).
+
+    Folded: H's product J^T W J (rows n^2 / 2), its Cholesky factor and that factor's inverse
+    (n^3 / 3), every row scaled by the inverse ((rows + other_rows) n^2 / 2). Slacked: the rows,
+    always active, enter the solver's working set each tick (rows^2 (n + rows) / 2 + rows^3 / 6),
+    a diagonal H scales every row ((rows + other_rows) (n + rows)).
+    """
+    folded = rows * n**2 / 2 + n**3 / 3 + (rows + other_rows) * n**2 / 2
+    slacked = rows**2 * (n + rows) / 2 + rows**3 / 6 + (rows + other_rows) * (n + rows)
+    return slacked < folded
 
 
 def _rows_data(rows: list[ScalarConstraint], x: ca.SX, w: ca.SX, wdot: ca.SX):
