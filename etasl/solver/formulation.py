@@ -266,16 +266,17 @@ def _rows_to_fold(jacobian: ca.SX, other_rows: int, choice: str) -> list[bool]:
 
 
 def _slack_is_cheaper(n: int, rows: int, other_rows: int) -> bool:
-    """Whether slacking ``rows`` soft equalities of several of the n variables costs a tick fewer
-    floating-point operations than folding them (counted for DAQP's dense factorization).
+    """Whether slacking ``rows`` soft equalities of several of the n variables makes a tick cheaper
+    than folding them, by counts of floating-point operations.
 
-    Folded: H's product J^T W J (rows n^2 / 2), its Cholesky factor and that factor's inverse
-    (n^3 / 3), every row scaled by the inverse ((rows + other_rows) n^2 / 2). Slacked: the rows,
-    always active, enter the solver's working set each tick (rows^2 (n + rows) / 2 + rows^3 / 6),
-    a diagonal H scales every row ((rows + other_rows) (n + rows)).
+    Folded: H's product J^T W J (rows n^2), its Cholesky factor and that factor's inverse (n^3 / 3),
+    the other rows scaled by the inverse (other_rows n^2 / 2). Slacked: the rows, always active,
+    enter the solver's working set each tick (rows^2 (n + rows), weighed 3 times: what the
+    robots and chains of benchmarks/peers.py measured; both cost the same at about n = 2 rows),
+    the other rows scaled by a diagonal (other_rows (n + rows)).
     """
-    folded = rows * n**2 / 2 + n**3 / 3 + (rows + other_rows) * n**2 / 2
-    slacked = rows**2 * (n + rows) / 2 + rows**3 / 6 + (rows + other_rows) * (n + rows)
+    folded = rows * n**2 + n**3 / 3 + other_rows * n**2 / 2
+    slacked = 3 * rows**2 * (n + rows) + other_rows * (n + rows)
     return slacked < folded
 
 
