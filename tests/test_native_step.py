@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import qpsolvers
 
+import etasl.expr as ex
 from etasl.context import Context
 from etasl.controller import ControllerSettings, TaskController
 from etasl.solver.native import compiler, daqp_c_library
@@ -31,8 +32,9 @@ SWITCHES = ("+going_to_pos1", "-going_to_pos1 +going_to_pos2", "-going_to_pos2 +
             "-going_to_neutral +going_to_pos1")
 
 
-def native_controller(spec: str) -> TaskController:
-    return TaskController(load_spec_files([spec]), ControllerSettings(native=True))
+def native_controller(spec: str | Context, soft_equalities: str = "auto") -> TaskController:
+    ctx = load_spec_files([spec]) if isinstance(spec, str) else spec
+    return TaskController(ctx, ControllerSettings(native=True, soft_equalities=soft_equalities))
 
 
 def wait_for_native(controller: TaskController) -> None:
@@ -81,9 +83,10 @@ def compare_with_oracles(controller: TaskController) -> tuple[float, float]:
 class Pair:
     """A native controller and a Python-path one that starts each tick from the native one's state."""
 
-    def __init__(self, spec: str):
-        self.native = native_controller(spec)
-        self.python = TaskController(load_spec_files([spec]), ControllerSettings(native=False))
+    def __init__(self, spec: str | Context, soft_equalities: str = "auto"):
+        self.native = native_controller(spec, soft_equalities)
+        ctx = load_spec_files([spec]) if isinstance(spec, str) else spec
+        self.python = TaskController(ctx, ControllerSettings(native=False, soft_equalities=soft_equalities))
         self.worst_piqp = self.worst_daqp = self.worst_python = 0.0
 
     def activate(self, cmd: str) -> None:
@@ -106,9 +109,11 @@ class Pair:
         return self.worst_piqp < 1e-7 and self.worst_daqp < 1e-6 and self.worst_python < 1e-6
 
 
-def test_the_native_step_solves_the_demonstrator_as_piqp_and_the_python_path_do():
-    pair = Pair(DEMONSTRATOR)
+@pytest.mark.parametrize("soft_equalities", ["fold", "slack"])
+def test_the_native_step_solves_the_demonstrator_as_piqp_and_the_python_path_do(soft_equalities):
+    pair = Pair(DEMONSTRATOR, soft_equalities)
     wait_for_native(pair.native)
+    assert (pair.native.problem().slacked.size > 0) == (soft_equalities == "slack")
     for _ in range(300):
         pair.tick()
     assert pair.agree(), (pair.worst_piqp, pair.worst_daqp, pair.worst_python)
@@ -177,3 +182,26 @@ def test_a_failed_native_tick_names_its_cause_as_the_python_path_does(kind):
         assert n.ok == p.ok and n.message == p.message and [e.name for e in n.events] == [e.name for e in p.events]
     assert not results[0][0].ok and results[0][0].message and results[0][-1].ok
     assert native.problem().native
+
+
+def varying_weight() -> Context:
+    """Two joints, a soft equality on both whose weight changes with time: H changes each tick."""
+    ctx = Context()
+    q = [ctx.variable(f"q{i}", vartype="robot", initial=0.2 * i) for i in range(2)]
+    t = ctx.get_scalar_expr("time")
+    ctx.constraint(name="sum", expr=q[0] + 2.0 * q[1], target=0.5, weight=1.0 + ex.sqr(ex.sin(3.0 * t)), K=2.0)
+    ctx.constraint(name="difference", expr=q[0] - q[1], target=-0.1, weight=0.3, K=1.0)
+    ctx.constraint(name="limit", expr=q[1], target_upper=0.25, K=4.0)
+    return ctx
+
+
+@pytest.mark.parametrize("soft_equalities", ["fold", "slack"])
+def test_a_hessian_that_changes_each_tick_is_factored_again(soft_equalities):
+    pair = Pair(varying_weight(), soft_equalities)
+    wait_for_native(pair.native)
+    hessians = []
+    for _ in range(100):
+        pair.tick()
+        hessians.append(pair.native.problem().H.copy())
+    assert max(np.abs(h - hessians[0]).max() for h in hessians) > 0.5  # the weight did change H
+    assert pair.agree(), (pair.worst_piqp, pair.worst_daqp, pair.worst_python)

@@ -20,6 +20,7 @@ enum { SOLVED = 1, FAULT = -1, NOT_FINITE = -2, QP_FAILED = -3, EVALUATION_FAILE
 typedef struct {
     /* the problem's buffers (numpy arrays the Python side keeps alive as long as this Step) */
     double *H, *A, *x;
+    double *factored_H; /* the H that DAQP's factor is of: an unchanged H is not factored again */
     long long *info; /* iterations, exit flag, ns of: evaluation, DAQP update, DAQP solve */
     int n, mi, nx, m, n_weights, n_monitors, timing, ready;
     const double *h_velocity, *slack_weights, *g, *row_jacobian, *lower, *upper, *monitors, *weights;
@@ -61,7 +62,7 @@ static void drop(Step *s) {
 void etasl_step_free(Step *s) {
     if (s == NULL) return;
     drop(s);
-    free(s->arg); free(s->res); free(s->iw); free(s->w); free(s->sense); free(s->equality);
+    free(s->arg); free(s->res); free(s->iw); free(s->w); free(s->sense); free(s->equality); free(s->factored_H);
     free(s);
 }
 
@@ -85,7 +86,11 @@ Step *etasl_step_new(const double *z, double *out, double *H, double *A, double 
     s->w = calloc(sz_w > 1 ? sz_w : 1, sizeof(double));
     s->sense = calloc(s->nx + s->m + 1, sizeof(int));
     s->equality = calloc(s->m + 1, 1);
-    if (!s->arg || !s->res || !s->iw || !s->w || !s->sense || !s->equality) { etasl_step_free(s); return NULL; }
+    s->factored_H = calloc((size_t)s->nx * s->nx + 1, sizeof(double));
+    if (!s->arg || !s->res || !s->iw || !s->w || !s->sense || !s->equality || !s->factored_H) {
+        etasl_step_free(s);
+        return NULL;
+    }
     s->arg[0] = z;
     s->res[0] = out;
     daqp_default_settings(&s->settings);
@@ -143,6 +148,7 @@ static int set_up(Step *s) {
     s->work.settings = &s->settings;
     flag = setup_daqp(&s->qp, &s->work, NULL);
     if (flag < 0) { s->work.settings = NULL; memset(&s->work, 0, sizeof s->work); return flag; }
+    memcpy(s->factored_H, s->H, (size_t)s->nx * s->nx * sizeof(double));
     s->ready = 1;
     return flag;
 }
@@ -150,11 +156,16 @@ static int set_up(Step *s) {
 /* New H, f, A and bounds. DAQP 0.5 drops the working set when M changes but keeps the constraints
    marked active, which it would then never add again: adding them back is the hot start. */
 static int update(Step *s) {
-    int i, flag;
-    /* A diagonal H leaves its factor in RinvD and Rinv NULL; DAQP 0.5 would then take the NULL for
-       RinvD at the next diagonal H (the set-up path, which this mirrors, starts from Rinv). */
-    if (s->work.RinvD != NULL && s->work.Rinv == NULL) { s->work.Rinv = s->work.RinvD; s->work.RinvD = NULL; }
-    flag = update_ldp(UPDATE_Rinv + UPDATE_M + UPDATE_v + UPDATE_d, &s->work);
+    int i, flag, mask = UPDATE_M + UPDATE_v + UPDATE_d;
+    size_t size = (size_t)s->nx * s->nx * sizeof(double);
+    if (memcmp(s->factored_H, s->H, size) != 0) { /* constant weights leave H as it was */
+        memcpy(s->factored_H, s->H, size);
+        mask += UPDATE_Rinv;
+        /* A diagonal H leaves its factor in RinvD and Rinv NULL; DAQP 0.5 would then take the NULL
+           for RinvD at the next diagonal H (the set-up path, which this mirrors, starts from Rinv). */
+        if (s->work.RinvD != NULL && s->work.Rinv == NULL) { s->work.Rinv = s->work.RinvD; s->work.RinvD = NULL; }
+    }
+    flag = update_ldp(mask, &s->work);
     if (flag < 0) return flag;
     if (activate_constraints(&s->work) >= 0) return 1;
     reset_daqp_workspace(&s->work); /* the last set is singular now: start from the equalities */
@@ -169,9 +180,11 @@ static int check(Step *s) {
     double sum = 0.0;
     for (i = 0; i < s->n_weights; i++) if (!(s->weights[i] >= 0)) return FAULT;
     for (i = 0; i < s->n_monitors; i++) if (isnan(s->monitors[i])) return FAULT;
-    for (i = 0; i < s->nx * s->nx; i++) sum += s->H[i];
+    /* what the function gave: the slack parts of H and A are constants set once */
+    for (i = 0; i < s->n * s->n; i++) sum += s->h_velocity[i];
+    for (i = 0; i < s->mi; i++) sum += s->slack_weights[i];
     for (i = 0; i < s->nx; i++) sum += s->g[i];
-    for (i = 0; i < s->m * s->nx; i++) sum += s->A[i];
+    for (i = 0; i < s->m * s->n; i++) sum += s->row_jacobian[i];
     if (!isfinite(sum)) return NOT_FINITE;
     for (i = 0; i < s->nx + s->m; i++) if (isnan(s->lower[i]) || isnan(s->upper[i])) return NOT_FINITE;
     return SOLVED;
