@@ -440,7 +440,14 @@ def test_a_worker_cannot_grow_beyond_its_memory_limit():
 
 def test_an_online_estimator_runs_beside_the_task_and_bad_samples_are_logged(client):
     """The conveyor of examples/estimators, object held at 0.3 m: camera samples on measure/camera
-    (object_pos - x) move the estimate there, and the task takes the robot along."""
+    (object_pos - x) move the estimate there, and the task takes the robot along.
+
+    The camera here sees the robot through its state messages: it takes one image per state message,
+    with the robot where that message has it, and says so (the sample's time and joint positions).
+    An untimed sample would be applied at the tick after it arrives, with the robot's position then:
+    one computed from a state some ticks old would put the object ahead of a moving robot, by the
+    robot's speed times that lag (which grows when the machine is loaded), and the filter would take
+    that for a moving belt."""
     conveyor = EXAMPLES / "estimators" / "conveyor.lua"
     states, logs = [], []
     client.subscribe_state("belt", states.append)
@@ -454,11 +461,16 @@ def test_an_online_estimator_runs_beside_the_task_and_bad_samples_are_logged(cli
     client.upload("belt", [conveyor], settings={"estimator": "conveyor", "decimation": 2})
     wait_for(lambda: states)
     assert states[-1]["estimates"]["values"] == {"object_pos": 0.0, "belt_speed": 0.0}
-    end = time.monotonic() + 20.0
+    end, imaged = time.monotonic() + 20.0, None
     while time.monotonic() < end and abs(states[-1]["positions"]["x"] - 0.3) > 0.005:
-        client.measure("belt", "camera", 0.3 - states[-1]["positions"]["x"])
+        state = states[-1]
+        if state is not imaged:  # one image per state message, none twice
+            x = state["positions"]["x"]
+            client.measure("belt", "camera", {"value": 0.3 - x, "time": state["time"], "q": {"x": x}})
+            imaged = state
         time.sleep(0.02)
     estimates = states[-1]["estimates"]
+    assert estimates["refused"] == 0, estimates["error"]
     assert abs(estimates["values"]["object_pos"] - 0.3) < 0.005 and estimates["std"]["object_pos"] < 0.005
     assert abs(states[-1]["positions"]["x"] - 0.3) <= 0.005
     assert estimates["updates"] >= 10 and estimates["last_update"]["measured"] == ["camera"]
