@@ -103,6 +103,9 @@ class ContextRuntime:
         self._robot_seen = False  # a joint state came: losing the robot now is an error
         self._robot_fault = ""  # why the robot's states cannot be used (lost, a jump) until a reset
         self._last_velocities = np.zeros(len(self.controller.robot_names))
+        # the controller's state when the last tick started: a state message describes that tick
+        # (its time, positions, features and outputs belong together; None before the first tick)
+        self._started: np.ndarray | None = None
 
     # --- building ------------------------------------------------------------------------------
     def _set_positions(self, positions: dict[str, float]) -> None:
@@ -202,6 +205,7 @@ class ContextRuntime:
         self.controller.set_joint_positions(q)
         if self.estimation is not None:
             self._estimate()
+        self._started = self.controller.z.copy()
         result = (self.coordinator or self.controller).tick(dt)
         self.tick_count += 1
         self.driver.command(result.joint_velocities, dt, self.controller.time)
@@ -284,6 +288,7 @@ class ContextRuntime:
         self.driver.halt()
         self._measured.clear()
         self._last_velocities = np.zeros(len(self.controller.robot_names))
+        self._started = None  # the controller does not tick: its state is the message's
         if self._robot_fault:
             return []
         t, k, d = self.controller.time, self.tick_count, self.settings.driver
@@ -383,13 +388,16 @@ class ContextRuntime:
 
     # --- messages ------------------------------------------------------------------------------
     def state_message(self) -> dict[str, Any]:
+        """The last tick: the state it started from (time, positions, features, outputs, estimates),
+        the velocities it sent, and where the groups and statechart went (active, fsm)."""
         c = self.controller
+        z, index = (self._started if self._started is not None else c.z), c.layout.index
         message = {
-            "context": self.name, "tick": self.tick_count, "time": c.time, "status": self.status,
+            "context": self.name, "tick": self.tick_count, "time": float(z[index["time"]]), "status": self.status,
             "positions": self.positions(),
             "velocities": dict(zip(c.robot_names, self._last_velocities.tolist())),
             **self._measured_velocities(),
-            "features": {n: c.value_of(n) for n in c.feature_names},
+            "features": {n: float(z[index[n]]) for n in c.feature_names},
             "outputs": {n: _plain(v) for n, v in c.last_outputs().items()},
             "active": self.controller.active_group_names(), "fsm": self.fsm_state,
         }

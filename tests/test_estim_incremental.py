@@ -295,6 +295,27 @@ def test_a_late_sample_with_its_time_is_applied_at_that_time(filter):
     assert untimed - P_TRUE == pytest.approx(0.1 * 0.055, rel=0.1)  # applied at the next tick: 5.5 mm off
 
 
+@pytest.mark.parametrize("filter", ["isam2", "kalman"])
+def test_a_sample_stamped_with_a_state_messages_time_is_applied_at_its_positions(filter):
+    """A camera that sees the robot through the state messages: each sample is computed from one
+    message's positions and stamped with its time, and arrives some ticks later. The message's time
+    and positions belong to the same instant, so the estimate is exact while the robot moves."""
+    from etasl.service.protocol import MeasurementSample
+
+    runtime, messages = moving_runtime(filter), []
+    for k in range(150):
+        runtime.tick(DT)
+        messages.append(runtime.state_message())
+        if k % 10 == 9:  # the image of three ticks ago
+            image = messages[-4]
+            x = image["positions"]["x"]
+            runtime.measure("camera", MeasurementSample((P_TRUE - x,), image["time"]))
+    assert runtime.estimates["updates"] == 14 and runtime.estimates["refused"] == 0  # the 15th comes after
+    assert abs(runtime.estimates["values"]["p"] - P_TRUE) < 1e-6  # one tick off would be 1 mm
+    positions = [m["positions"]["x"] for m in messages]
+    assert positions[-1] > 0.1 and messages[1]["time"] - messages[0]["time"] == pytest.approx(DT)
+
+
 def test_a_sample_older_than_the_history_or_ahead_of_the_clock_is_refused_with_a_reason():
     from etasl.service.context_runner import HISTORY_SECONDS
     from etasl.service.protocol import MeasurementSample

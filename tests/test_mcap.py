@@ -186,7 +186,7 @@ def test_record_writes_a_running_context_as_the_service_publishes_it(files, tmp_
     assert [m.data for _, m in messages["/fsm_state"]] == STATES
     assert [m.data for _, m in messages["/events"]] == EVENTS
     arrived = messages["/events"][0][0]
-    assert arrived == next(t for t, m in messages["/fsm_state"] if m.data == STATES[1]) - 10_000_000  # a tick before
+    assert arrived == next(t for t, m in messages["/fsm_state"] if m.data == STATES[1])  # the tick that moved it
 
 
 def test_topics_of_outputs_are_valid_ros_names_and_distinct():

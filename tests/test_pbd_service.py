@@ -46,11 +46,11 @@ def named(events, name):
 
 def consistency_from_states(states, tick, model):
     """The supervisor's value at ``tick`` recomputed from the published states: the executed part
-    (each tick's joint positions against the progress it started from: the previous state's), at the
-    model's knots up to the progress reached, under the model's prior predictive (dense formulas)."""
+    (each tick's joint positions against its progress: a state message has both as its tick started),
+    at the model's knots up to the progress reached, under the model's prior predictive (dense formulas)."""
     by_tick = {m["tick"]: m for m in states}
     assert set(range(1, tick + 1)) <= set(by_tick), "a state sample is missing"
-    s = np.array([0.0] + [by_tick[k]["features"]["demo:s"] for k in range(1, tick)])
+    s = np.array([by_tick[k]["features"]["demo:s"] for k in range(1, tick + 1)])
     p = np.array([[by_tick[k]["positions"][a] for a in "xyz"] for k in range(1, tick + 1)])
     keep = np.concatenate([[True], np.diff(s) > 0])  # a sample counts where the progress advanced
     s, p = s[keep], p[keep]
