@@ -391,7 +391,7 @@ class ContextRuntime:
         """The last tick: the state it started from (time, positions, features, outputs, estimates),
         the velocities it sent, and where the groups and statechart went (active, fsm)."""
         c = self.controller
-        z, index = (self._started if self._started is not None else c.z), c.layout.index
+        z, index = self._tick_state(), c.layout.index
         message = {
             "context": self.name, "tick": self.tick_count, "time": float(z[index["time"]]), "status": self.status,
             "positions": self.positions(),
@@ -406,6 +406,10 @@ class ContextRuntime:
         if self.estimates is not None:
             message["estimates"] = self.estimates
         return message
+
+    def _tick_state(self) -> np.ndarray:
+        """The controller's state the positions belong to: the one the last tick started from."""
+        return self._started if self._started is not None else self.controller.z
 
     def _measured_velocities(self) -> dict[str, Any]:
         measured = self.driver.velocities() if self.driver is not None else None
@@ -425,7 +429,7 @@ class ContextRuntime:
 
     def status_message(self) -> dict[str, Any]:
         return {"status": self.status, "error": self.error, "running": self.running, "tick": self.tick_count,
-                "time": self.controller.time, "positions": self.positions(), "active": self.controller.active_group_names(),
+                "time": float(self._tick_state()[self.controller.layout.index["time"]]), "positions": self.positions(), "active": self.controller.active_group_names(),
                 "groups": list(self.ctx.groups.known), "fsm": {"file": self.settings.fsm, "state": self.fsm_state},
                 "driver": self.driver.status() if self.driver else None, "settings": self.settings.to_json(),
                 "robot_joints": self.controller.robot_names, "features": self.controller.feature_names,
