@@ -406,6 +406,25 @@ def test_the_package_path_variable_and_package_options(tmp_path, monkeypatch):
         cli_setup(["x=/no/such/dir"])
 
 
+def test_rospack_find_answers_a_declared_package_before_the_robots(tmp_path, monkeypatch):
+    # the ROS 1 eTaSL projects read their URDFs with rospack_find("<their package>") .. "/robot_description/..."
+    monkeypatch.delenv(PACKAGE_PATH_VARIABLE, raising=False)
+    pkg = tmp_path / "my_application"
+    write(pkg / "robot_description" / "arm.urdf", ARM_URDF)
+    ctx = spec(tmp_path, """require("context")
+        local u = UrdfExpr()
+        u:readFromFile(rospack_find("my_application") .. "/robot_description/arm.urdf")
+        u:addTransform("tool", "tool0", "base_link")
+        local r = u:getExpressions(ctx)
+        assert(rospack_find("ur_description"):match("ur_description$"))
+        """, cli_setup([f"my_application={pkg}"]))
+    assert [n for n, v in ctx.variables.items() if v.vartype == "robot"] == ["j1", "j2", "j3"]
+    with pytest.raises(SpecError, match=r"spec.lua:1: rospack_find\('nowhere'\): no such package; the robot "
+                                        r"packages here are: .*ur_description.*; declared packages: my_application "
+                                        r"\(declare one with --package NAME=DIR or ETASL_PACKAGE_PATH\)"):
+        spec(tmp_path, 'require("context"); local d = rospack_find("nowhere")\n', cli_setup([f"my_application={pkg}"]))
+
+
 def test_loadfile_reads_only_beside_the_spec_or_inside_a_package(tmp_path):
     pkg = tmp_path / "pkg"
     write(pkg / "arm.urdf", ARM_URDF)

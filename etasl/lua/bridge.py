@@ -123,7 +123,7 @@ class Bridge:
         for name in geometric.geometric3.FUNCTION_NAMES:
             functions[f"geometric3.{name}"] = getattr(geometric.geometric3, name)
         functions["desired_joint_positions"] = _desired_joint_positions
-        functions["rospack_find"] = _rospack_find
+        functions["rospack_find"] = rospack_find_robot
         functions["deriv"] = _deriv
         functions["link_distance"] = _link_distance
         functions["robot_definitions.PR2_START"] = lambda: NamedValues(PR2_START)
@@ -385,8 +385,9 @@ def _deriv(ctx: Any, e: Any, varname: Any) -> Expr:
     return ctx.deriv(e, varname)
 
 
-def _rospack_find(package: str) -> str:
-    """The folder of a ``*_description`` package of example-robot-data (there is no ROS here)."""
+def rospack_find_robot(package: str) -> str:
+    """The folder of a ``*_description`` package of example-robot-data (there is no ROS here; the
+    packages a run declares come first, etasl.lua.crospi_lib.CrospiLibrary.rospack_find)."""
     from ..robot import robots_directory
 
     if not isinstance(package, str):

@@ -42,7 +42,7 @@ class CrospiLibrary:
 
     def lua_table(self) -> Any:
         plain: dict[str, Callable[..., Any]] = {
-            "share_directory": self.share_directory, "load_file": self.load_file, "connections": self.connections,
+            "share_directory": self.share_directory, "rospack_find": self.rospack_find, "load_file": self.load_file, "connections": self.connections,
             "get_expressions": self.get_expressions, "joint_names": self.joint_names,
             "connections_below": self.connections_below, "resolve": self.resolve,
             "robot_specification": self.robot_specification, "check_robot": self.check_robot,
@@ -71,6 +71,23 @@ class CrospiLibrary:
     # --- packages and files -----------------------------------------------------------------------
     def share_directory(self, name: Any) -> str:
         return str(self.setup.packages.share_directory(name))
+
+    def rospack_find(self, name: Any) -> str:
+        """rospack_find(name): a declared package's folder (--package NAME=DIR, ETASL_PACKAGE_PATH,
+        the service's settings.crospi.packages), else a ``*_description`` robot package of
+        example-robot-data; an unknown name is refused with both lists."""
+        packages = self.setup.packages
+        if isinstance(name, str) and name in packages.packages:
+            return str(packages.packages[name])
+        from .bridge import rospack_find_robot
+
+        try:
+            return rospack_find_robot(name)
+        except SpecError as error:
+            if not isinstance(name, str):
+                raise
+            declared = ", ".join(sorted(packages.packages)) or "none"
+            raise SpecError(f"{error}; declared packages: {declared} (declare one with {packages.sources})") from None
 
     def resolve_file(self, path: Any, what: str) -> Path:
         """A file a spec may read (see ``_resolve``), e.g. a template of its package.path."""

@@ -27,7 +27,8 @@ end
 function get_duration(mp) return call("get_duration", mp) end
 function get_output_profile(mp, idx) return call("get_output_profile", mp, idx) end
 
-function rospack_find(package) return call("rospack_find", package) end
+-- a declared package (--package NAME=DIR, ETASL_PACKAGE_PATH), else a robot package of example-robot-data
+function rospack_find(package) return B.callpy(B.crospi.rospack_find, package) end
 
 -- a name usable as an identifier (letters, digits and underscores)
 function make_identifier(s)
