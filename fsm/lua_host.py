@@ -111,14 +111,15 @@ class LuaHost:
 
         (statechart.pre_step_hooks if which == "pre" else statechart.post_step_hooks).append(run)
 
-    def read(self, name: Any) -> tuple[str, str]:
+    def read(self, name: Any, caller: Any = "rfsm.load") -> tuple[str, str]:
+        caller = caller if caller in ("rfsm.load", "dofile") else "rfsm.load"
         files = self.rt.files
         if files is None:
-            raise FsmError(f"rfsm.load('{name}'): this statechart was given as text, with no files beside it")
+            raise FsmError(f"{caller}('{name}'): this statechart was given as text, with no files beside it")
         self._loads += 1
         if self._loads > MAX_LOADS:
-            raise FsmError(f"rfsm.load('{name}'): a statechart loads at most {MAX_LOADS} files")
-        display, text = files.read(name)
+            raise FsmError(f"{caller}('{name}'): a statechart loads at most {MAX_LOADS} files")
+        display, text = files.read(name, caller)
         self.rt.sources[display] = text
         return ("--" + text if text.startswith("#") else text), f"@{display}"
 

@@ -205,6 +205,13 @@ function rfsm.load(file)
     end
     return model
 end
+-- Lua's dofile, confined as rfsm.load is (a file beside the statechart, the same globals); it
+-- returns what the file returns (rFSMGui's statecharts compose sub-states with dofile)
+function G.dofile(file)
+    if type(file) ~= "string" then fail("dofile takes a file name, got a " .. type(file), 2) end
+    local text, chunkname = host.read(file, "dofile")
+    return run_model(text, chunkname, "dofile('" .. file .. "')")
+end
 function rfsm.load_str(str, chunkname)
     if type(str) ~= "string" then fail("rfsm.load_str takes a string, got a " .. type(str), 2) end
     local name = type(chunkname) == "string" and chunkname or "load_str"

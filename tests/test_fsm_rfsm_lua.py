@@ -73,6 +73,27 @@ def test_a_loaded_model_can_be_extended_before_it_is_returned(folder):
     assert sc.ctx.commands == ["+global.shutdown"]
 
 
+def test_dofile_composes_a_sub_state_beside_the_statechart_as_rfsm_load_does(tmp_path):
+    # statecharts written with rFSMGui put a state in a file of its own: name = dofile("state.lua")
+    (tmp_path / "module.lua").write_text("visited = {}\nreturn rfsm.state{ entry = function() "
+                                         "visited[#visited + 1] = 'module' end }")
+    (tmp_path / "chart.lua").write_text("""
+    return rfsm.state{
+       idle = rfsm.state{},
+       module = dofile("module.lua"),
+       rfsm.trans{ src = 'initial', tgt = 'idle' },
+       rfsm.trans{ src = 'idle', tgt = 'module', events = {'e_go'} },
+    }""")
+    sc = Statechart(build(load_statechart(tmp_path / "chart.lua")), ctx=RecordingContext())
+    sc.run()
+    assert send_run(sc, "e_go").active_leaf == "root.module"
+    assert listed(sc.machine.host.sandbox.globals.visited) == ["module"]
+    (tmp_path / "chart.lua").write_text("local x = 1\nreturn rfsm.state{ a = dofile('../outside.lua') }")
+    with pytest.raises(FsmModelError, match=r"chart\.lua:2: dofile\('\.\./outside\.lua'\): a statechart loads only "
+                                            r"files inside its folder"):
+        load_statechart(tmp_path / "chart.lua")
+
+
 @pytest.mark.parametrize("name, message", [
     ("/etc/passwd", r"give a file name relative to the statechart's folder"),
     ("../outside.lua", r"a statechart loads only files inside its folder"),
