@@ -61,7 +61,7 @@ def _clamp(x: Double, lower: float, upper: float) -> Double:
 
 def _length(v: Vector) -> Double:
     """|v|; exactly at v = 0 the constant 0, so the derivative is 0 there instead of 0/0."""
-    return ex.near_zero(ex.squared_norm(v), 0.0, ex.constant(0.0), ex.norm(v))
+    return ex.near_zero(ex.squared_norm(v), 0.0, ex.constant(0.0), ex.exact_norm(v))
 
 
 def _guarded_quotient(numerator: Double, denominator: Double, floor: Any) -> Double:
@@ -70,12 +70,12 @@ def _guarded_quotient(numerator: Double, denominator: Double, floor: Any) -> Dou
 
 
 def _unit(v: Vector) -> Vector:
-    return v / ex.norm(v)
+    return v / ex.exact_norm(v)
 
 
 def _cos_between(a: Vector, b: Vector) -> Double:
     """a.b / (|a| |b|), clamped to [-1, 1] so that rounding cannot make acos return NaN."""
-    return _clamp(ex.dot(a, b) / (ex.norm(a) * ex.norm(b)), -1.0, 1.0)
+    return _clamp(ex.dot(a, b) / (ex.exact_norm(a) * ex.exact_norm(b)), -1.0, 1.0)
 
 
 # --- elementary joints --------------------------------------------------------------------------
@@ -132,7 +132,7 @@ def angle_between_vectors2(a: Vector, b: Vector) -> Double:
     Equals min(t, pi - t) with t = angle_between_vectors(a, b); the sine is clamped to 1.
     """
     a, b = _vector(a, "angle_between_vectors2() a"), _vector(b, "angle_between_vectors2() b")
-    sine = _length(ex.cross(a, b)) / (ex.norm(a) * ex.norm(b))
+    sine = _length(ex.cross(a, b)) / (ex.exact_norm(a) * ex.exact_norm(b))
     return ex.asin(ex.minimum(sine, 1.0))
 
 
@@ -144,7 +144,7 @@ def angle_plane_vector(P: Frame, a: Vector) -> Double:
     """
     P, a = _frame(P, "angle_plane_vector() P"), _vector(a, "angle_plane_vector() a")
     normal = ex.unit_z(ex.rotation(P))
-    return ex.acos(_clamp(ex.dot(normal, a) / ex.norm(a), -1.0, 1.0))
+    return ex.acos(_clamp(ex.dot(normal, a) / ex.exact_norm(a), -1.0, 1.0))
 
 
 def angle_plane_plane(P1: Frame, P2: Frame) -> Double:
@@ -182,7 +182,7 @@ def distance_line_line(L1: Frame, L2: Frame) -> Double:
     """
     L1, L2 = _frame(L1, "distance_line_line() L1"), _frame(L2, "distance_line_line() L2")
     n = ex.cross(ex.unit_z(ex.rotation(L1)), ex.unit_z(ex.rotation(L2)))
-    length = ex.norm(n)
+    length = ex.exact_norm(n)
     skew = ex.abs(ex.dot(ex.origin(L1) - ex.origin(L2), n)) / ex.maximum(length, PARALLEL_TOLERANCE)
     return ex.near_zero(length, PARALLEL_TOLERANCE, distance_line_point(L2, ex.origin(L1)), skew)
 
@@ -334,7 +334,7 @@ def distance_line_line3(q_a: Vector, w_a: Vector, q_b: Vector, w_b: Vector) -> D
     q_a, q_b = _vector(q_a, "distance_line_line() q_a"), _vector(q_b, "distance_line_line() q_b")
     u_a, u_b = _unit(_vector(w_a, "distance_line_line() w_a")), _unit(_vector(w_b, "distance_line_line() w_b"))
     n = ex.cross(u_a, u_b)
-    length = ex.norm(n)
+    length = ex.exact_norm(n)
     skew = ex.abs(ex.dot(q_a - q_b, n)) / ex.maximum(length, PARALLEL_TOLERANCE)
     return ex.near_zero(length, PARALLEL_TOLERANCE, distance_point_line(q_a, q_b, u_b), skew)
 
@@ -359,7 +359,7 @@ def distance_plane_plane(q_a: Vector, n_a: Vector, q_b: Vector, n_b: Vector) -> 
     """
     q_a, q_b = _vector(q_a, "distance_plane_plane() q_a"), _vector(q_b, "distance_plane_plane() q_b")
     n_a, n_b = _vector(n_a, "distance_plane_plane() n_a"), _vector(n_b, "distance_plane_plane() n_b")
-    sine = ex.norm(ex.cross(_unit(n_a), _unit(n_b)))
+    sine = ex.exact_norm(ex.cross(_unit(n_a), _unit(n_b)))
     return ex.near_zero(sine, PARALLEL_TOLERANCE, distance_point_plane(q_a, q_b, n_b), ex.constant(0.0))
 
 

@@ -151,6 +151,19 @@ def test_minimum_maximum():
         close(ex.maximum(a, b).value({"a": x, "b": y}), max(x, y))
 
 
+def test_norm_of_a_vector_is_regularised_as_the_originals_finite_at_zero():
+    # the original's norm is sqrt(x² + y² + z² + 1e-12): a distance that starts at zero has a finite row
+    q = var("q")
+    v = ex.vector(q, 2 * q, ex.constant(0.0))
+    for x in (0.0, 1e-3, -0.4, 3.0):
+        close(ex.norm(v).value({"q": x}), math.sqrt(5 * x * x + 1e-12))
+    close(jacobian(ex.norm(v), [q], {"q": 0.0}), [[0.0]])
+    close(jacobian(ex.norm(v), [q], {"q": 2.0}), [[math.sqrt(5.0)]])
+    normalized_by_hand = v / ex.norm(v)  # the task libraries' normalize(): zero stays zero, finitely
+    close(normalized_by_hand.value({"q": 0.0}), [0.0, 0.0, 0.0])
+    assert np.isfinite(jacobian(normalized_by_hand, [q], {"q": 0.0})).all()
+
+
 def test_saturate_clamps_between_bounds():
     q = var("q")
     e = ex.saturate(q, -1.0, 2.0)
@@ -321,6 +334,15 @@ def test_rot_vec_with_axis_expression_matches_finite_differences():
         values = {"a": x[0], "b": x[1]}
         close(e.value(values), rot_np(x))
         close(jacobian(e, [a, b], values), fd_angular(rot_np, x), 1e-6)
+
+
+def test_rot_vec_about_a_zero_axis_is_the_identity_with_finite_derivatives():
+    # crospi's relative motion with no rotation: rotVec(normalize(getRotVec(identity)), progress)
+    a = var("a")
+    e = ex.rotVec(ex.vector(0.0, 0.0, 0.0), a)
+    close(e.value({"a": 0.3}), np.eye(3))
+    close(jacobian(e, [a], {"a": 0.3}), np.zeros((3, 1)))
+    close(ex.rotVec(ex.vector(0.0, 0.0, 2.0), a).value({"a": 0.3}), rodrigues([0.0, 0.0, 1.0], 0.3))
 
 
 def test_get_rot_vec_jacobian_matches_finite_differences():

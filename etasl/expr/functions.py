@@ -131,10 +131,11 @@ def _constant_axis(axis: Any) -> np.ndarray:
 
 
 def rotVec(axis: Vector, angle: Any) -> Rotation:
-    """Rotation about an axis expression (normalized here) by an angle expression."""
+    """Rotation about an axis expression (normalized here) by an angle expression; a zero axis (|axis|
+    <= 1e-14) gives the identity, as the original's Rot2 does for a zero angle, with no division by zero."""
     axis = expect(axis, Vector, "rotVec() axis")
     a = as_double(angle, "rotVec() angle")
-    unit = axis.sx / ca.norm_2(axis.sx)
+    unit = _normalized_sx(axis.sx, ca.SX.zeros(3, 1))
     return wrap(Rotation, _axis_angle_matrix(unit, a.sx), axis, a)
 
 
@@ -352,10 +353,24 @@ def squared_norm(v: Any) -> Double:
     return _dispatch("squared_norm", {("Vector",): both, ("Quaternion",): both}, (v,))
 
 
+#: norm(Vector) is sqrt(x² + y² + z² + NORM_EPS²), as the original's: 1e-6 at the zero vector, with a
+#: zero (finite) derivative there, so a constraint on a distance that starts at zero has finite rows.
+NORM_EPS2 = 1e-12
+
+
 def norm(v: Any) -> Double:
-    """|v| of a Vector or a Quaternion."""
-    both = lambda x: wrap(Double, ca.norm_2(x.sx), x)  # noqa: E731
-    return _dispatch("norm", {("Vector",): both, ("Quaternion",): both}, (v,))
+    """|v| of a Vector, regularised as the original's: sqrt(v . v + 1e-12); |q| of a Quaternion."""
+    return _dispatch("norm", {
+        ("Vector",): lambda x: wrap(Double, ca.sqrt(ca.dot(x.sx, x.sx) + NORM_EPS2), x),
+        ("Quaternion",): lambda x: wrap(Double, ca.norm_2(x.sx), x),
+    }, (v,))
+
+
+def exact_norm(v: Vector) -> Double:
+    """|v| of a Vector without the regularisation of ``norm`` (for etasl's own geometry, whose
+    angles stay exact for parallel vectors)."""
+    v = expect(v, Vector, "exact_norm() argument")
+    return wrap(Double, ca.norm_2(v.sx), v)
 
 
 def _normalized_sx(x: ca.SX, default: ca.SX | ca.DM) -> ca.SX:
