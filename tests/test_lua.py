@@ -116,7 +116,7 @@ def test_ctx_and_time_are_globals_and_the_libraries_resolve(tmp_path):
     """)
     assert isinstance(ctx, Context)
     assert set(LIBRARIES) == {"context", "geometric", "geometric3", "robot_definitions", "task_library",
-                              "estimcontext", "collision", "libexpressiongraph_spline",
+                              "estimcontext", "collision", "output_utils", "libexpressiongraph_spline",
                               "libexpressiongraph_bspline", "bspline"}  # pbd: a plug-in (tests/test_layout.py)
 
 
@@ -439,6 +439,28 @@ def test_python_objects_from_lua_are_the_core_types(tmp_path):
     ctx = lua(tmp_path, 'ctx:setOutputExpression("mp", constant(1))\n')
     assert isinstance(ctx.outputs["mp"], ex.Double)
     assert MotionProfileTrapezoidal  # the profiles of Lua are the Python class (see test_lua_motionprofile)
+
+
+def test_output_utils_declares_globals_and_table_entries_as_outputs(tmp_path):
+    # the ROS 1 examples require("output_utils"); its functions name outputs "_" .. global, or prefix .. key
+    ctx = lua(tmp_path, """
+    require("context")
+    require("output_utils")
+    local q = Variable{context = ctx, name = "q", vartype = "robot"}
+    tip = frame(rot_z(q), vector(q, 0, 0))
+    reach = 2 * q
+    local robot = { hand = tip, arm = { elbow = q, wrist = { angle = rot_x(q) } }, count = 3 }
+    robot.arm.up = robot   -- a cycle is visited once
+    output_all_expressions(ctx)
+    output_table_frame_expressions(ctx, robot, "r_")
+    output_recursive_expressions(ctx, robot, "R")
+    """)
+    assert {"_tip", "_reach", "_time", "r_hand", "Rhand", "Rarm_elbow", "Rarm_wrist_angle"} <= set(ctx.outputs)
+    assert "_q" not in ctx.outputs and "r_arm" not in ctx.outputs  # a local; not a Frame
+    assert ctx.outputs["_reach"].value({"q": 0.5}) == pytest.approx(1.0)
+    with pytest.raises(SpecError, match=r"spec.lua:2: output_table_expressions\(ctx, t \[, prefix\]\): t must be "
+                                        r"a Lua table, got Double"):
+        lua(tmp_path, 'require("output_utils")\noutput_table_expressions(ctx, time)\n')
 
 
 def test_library_data_and_helpers(tmp_path):

@@ -25,7 +25,7 @@ from .fields import check_size
 
 #: The Lua libraries shipped in etasl/lua/lib (files whose name starts with "_" are private).
 LIBRARIES: tuple[str, ...] = ("context", "geometric", "geometric3", "robot_definitions", "task_library",
-                              "estimcontext", "collision")
+                              "estimcontext", "collision", "output_utils")
 LIBRARIES += ("libexpressiongraph_spline", "libexpressiongraph_bspline", "bspline")  # etasl.spline
 
 #: Libraries of the original (or of Lua) that a spec may require but that etasl does not provide.
