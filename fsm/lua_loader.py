@@ -484,7 +484,8 @@ def _pair(values: tuple[Any, ...]) -> tuple[Any, Any]:
 
 
 class _LuaClock:
-    """A Lua file's ``set_gettime_hook(f)`` as a clock in seconds (``f`` returns nanoseconds)."""
+    """A Lua file's ``set_gettime_hook(f)`` as a clock in seconds: ``f`` returns nanoseconds (rFSM since
+    2024), or seconds and nanoseconds (``return os.time(), 0``, ``rtt.getTime``: the rFSM before)."""
 
     def __init__(self, runtime: LuaStatechartRuntime, function: Any, where: str):
         self.runtime, self.function, self.where = runtime, function, where
@@ -492,10 +493,19 @@ class _LuaClock:
     def __call__(self) -> float:
         result = self.runtime.call(self.function, what=f"statechart {self.runtime.chunkname}: the gettime hook")
         value = result[0] if result else None
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
+        if not _is_number(value):
             raise FsmError(f"{self.where}: the gettime hook (set_gettime_hook) returned {lua_kind(value)}, not a time "
-                           "in nanoseconds")
+                           "in nanoseconds (or seconds and nanoseconds)")
+        if len(result) >= 2 and result[1] is not None:
+            if not _is_number(result[1]):
+                raise FsmError(f"{self.where}: the gettime hook (set_gettime_hook) returned seconds and "
+                               f"{lua_kind(result[1])}, not seconds and nanoseconds")
+            return value + result[1] / NS_PER_S
         return value / NS_PER_S
+
+
+def _is_number(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and value == value
 
 
 class _LuaDoo:

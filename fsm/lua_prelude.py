@@ -416,6 +416,8 @@ local NOT_HERE = {
 for _, name in ipairs({ "marsh", "rfsm2json", "rtt", "plantuml", "preview", "proto" }) do
     NOT_HERE["rfsm_" .. name] = NOT_HERE["rfsm." .. name]
 end
+local LEGACY_GLOBAL = { rfsm_timeevent = true, rfsm_emem = true, rfsm_ext = true, rfsmpp = true, rfsm_pp = true,
+                        rfsm_await = true, rfsm_checkevents = true, ansicolors = true }
 local function require(name)
     local m = modules[name]
     if m == nil then
@@ -426,6 +428,9 @@ local function require(name)
               .. "Lua's libraries; other files are loaded with rfsm.load('file.lua')", 2)
     end
     if on_require[name] then flags[on_require[name]] = true end
+    -- rFSM's modules of before 2024 were Lua 5.1 modules: require("rfsm_timeevent") also made the
+    -- global rfsm_timeevent, which statecharts of that time use
+    if LEGACY_GLOBAL[name] and rawget(G, name) == nil then rawset(G, name, m) end
     return m
 end
 

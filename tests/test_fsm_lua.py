@@ -233,6 +233,31 @@ def test_rfsm_await_in_lua():
     assert started(machine, ["e_motor_on"], ["e_foo"], ["e_checks_passed"]).active_leaf == "root.on"
 
 
+def test_requiring_an_rfsm_module_by_its_old_name_also_makes_its_global():
+    # rFSM's modules were Lua 5.1 modules until 2024: statecharts of that time require "rfsm_timeevent"
+    # and then use the global rfsm_timeevent (rFSMGui writes them so)
+    clock = RecordingContext()
+    machine = lua("""
+        require "rfsm"
+        require "rfsm_timeevent"
+        now = 0
+        rfsm_timeevent.set_gettime_hook(function() return now, 0 end)
+        rfsm_emem = "mine"
+        require "rfsm_emem"
+        assert(rfsm_emem == "mine")   -- a global the file made stays
+        return rfsm.state {
+            waiting = rfsm.state{}, failed = rfsm.state{},
+            rfsm.trans{ src='initial', tgt='waiting' },
+            rfsm.trans{ src='waiting', tgt='failed', events={ "e_after(10)" } },
+        }""")
+    sc = started(machine, ctx=clock)
+    assert sc.active_leaf == "root.waiting"
+    sc.machine.host.sandbox.globals.now = 11
+    sc.run()
+    sc.run()
+    assert sc.active_leaf == "root.failed"
+
+
 def test_rfsm_time_events_in_lua():
     clock = RecordingContext()
     machine = lua("""
