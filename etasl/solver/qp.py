@@ -270,7 +270,9 @@ class DaqpBackend(QPBackend):
     def solve_stacked(self, H: np.ndarray, g: np.ndarray, A: np.ndarray,
                       lower: np.ndarray, upper: np.ndarray) -> QPResult:
         n, m = g.shape[0], A.shape[0]
-        if not math.isfinite(_sum(H, None) + _sum(g) + _sum(A, None)) or math.isnan(_sum(np.minimum(lower, upper))):
+        # Python floats: inf + -inf is NaN without numpy's RuntimeWarning
+        if (not math.isfinite(float(_sum(H, None)) + float(_sum(g)) + float(_sum(A, None)))
+                or math.isnan(_sum(np.minimum(lower, upper)))):
             return self._failure(n, QPStatus.FAILED, 0, "non-finite entries in the QP data")
         pattern = (lower[n:] == upper[n:]).tobytes()
         model = self._model
