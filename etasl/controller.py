@@ -47,8 +47,10 @@ class ControllerSettings:
     init_convergence: float = 1e-4
     native: bool = False  # build generated C code for each active set in the background
     input_limits: Mapping[str, Any] = field(default_factory=dict)
-    #: soft equality rows on several variables: "fold" into H, "slack", or "auto": the cheaper (see
-    #: etasl.solver.formulation); the QP's solution is the same
+    #: soft equality rows on several variables: "fold" into H, "slack", or "auto": the cheaper for
+    #: DAQP (see etasl.solver.formulation), and fold for PIQP (an interior point, whose system grows
+    #: with the slacks: the demonstrator's tick 240 µs slacked against 195 folded); the QP's solution
+    #: is the same
     soft_equalities: str = "auto"
 
     def __post_init__(self) -> None:
@@ -117,6 +119,9 @@ class TaskController:
         self.settings = settings or ControllerSettings()
         self.mu = self.settings.regularization or spec.get_solver_property("regularization", DEFAULT_REGULARIZATION)
         self.backend = make_backend(self.settings.backend)
+        self._soft_equalities = self.settings.soft_equalities
+        if self._soft_equalities == "auto" and not isinstance(self.backend, DaqpBackend):
+            self._soft_equalities = "fold"
         # the native step solves with DAQP's own settings: only in place of a DAQP backend without any
         self._native_qp = isinstance(self.backend, DaqpBackend) and not self.backend.settings
         self.run = Run.start(self.spec)
@@ -269,7 +274,7 @@ class TaskController:
             columns = set(self.robot_names) | set(self.feature_names)
             problem = compile_problem(self.spec, self.layout, rows, monitors, list(self.spec.outputs.values()), columns,
                                       self.mu, active=active, cse=None if self.settings.native else True,
-                                      soft_equalities=self.settings.soft_equalities)
+                                      soft_equalities=self._soft_equalities)
             problem.use_state(self.z)
             self._routes[id(problem)] = self._velocity_routes(problem)
             self._problems[active] = problem
@@ -332,7 +337,7 @@ class TaskController:
             return InitializationResult(0, True, 0.0)
         problem = compile_problem(self.spec, self.layout, rows, [], [], set(self.feature_names), self.mu,
                                   active=self.run.active, all_soft=True, cse=False,
-                                  soft_equalities=self.settings.soft_equalities)
+                                  soft_equalities=self._soft_equalities)
         return self._iterate_initialization(problem)
 
     def _iterate_initialization(self, problem: CompiledProblem) -> InitializationResult:

@@ -765,6 +765,19 @@ def test_folded_and_slacked_soft_equalities_give_the_same_motion():
     np.testing.assert_allclose(velocities["slack"], velocities["fold"], atol=1e-6)
 
 
+@pytest.mark.parametrize("backend, slacked", [("daqp", True), ("piqp", False)])
+def test_auto_slacks_for_daqp_and_folds_for_piqp(backend, slacked):
+    """The 48-joint-like case: many variables, one soft equality on all of them."""
+    ctx = Context()
+    q = [ctx.variable(f"q{i}", vartype="robot") for i in range(40)]
+    total = q[0]
+    for v in q[1:]:
+        total = total + v
+    ctx.constraint(name="sum", expr=total, target=1.0)
+    problem = controller(ctx, backend=backend).problem()
+    assert (problem.slacked.names == ("global.sum",)) == slacked
+
+
 def test_an_unknown_soft_equality_choice_is_refused():
     with pytest.raises(SpecError, match="soft_equalities = 'merge'; valid: auto, fold, slack"):
         ControllerSettings(soft_equalities="merge")
