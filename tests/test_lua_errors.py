@@ -124,7 +124,7 @@ def test_a_missing_robot_frame_is_named(tmp_path):
     ("q:write_dotfile('a.dot')", "Double:write_dotfile"),
     ("Constraint_old{ context = ctx, expr = q }", "Constraint_old"),
     ("write_expressions_to_dot('a.dot', q)", "write_expressions_to_dot"),
-    ("require('geometric3')\nConcentric{ context = ctx }", "Concentric"),
+    ("kinematic_chain()", "kinematic_chain"),
 ])
 def test_original_features_that_etasl_lacks_are_refused_by_name(tmp_path, source, name):
     line, _ = first_line(tmp_path, HEADER + source + "\n")

@@ -18,6 +18,7 @@ from ..constraints import CONSTRAINT_FIELDS
 from ..context import Context
 from ..controllers import CONTROLLERS
 from ..errors import SpecError
+from ..geometric_constraints import GENERATORS, add as add_generated
 from ..robot_definitions import Robot_bimanual
 from ..tasklib import collision_constraint
 from .values import as_list, lua_type
@@ -188,6 +189,21 @@ CONSTRUCTORS: dict[str, TableConstructor] = {
               ("context", "list"), _collision),
     )
 }
+
+
+def _geometric3(kind: str) -> Callable[[Context, dict[str, Any]], None]:
+    def build(ctx: Context, f: dict[str, Any]) -> None:
+        add_generated(kind, f)  # the original returns nothing
+
+    return build
+
+
+# require("geometric3")'s constraint generators (etasl.geometric_constraints), checked there
+CONSTRUCTORS.update({
+    name: TableConstructor(name, generator.fields, ("context",), _geometric3(name), generator.help,
+                           string_fields=("name",))
+    for name, generator in GENERATORS.items()
+})
 
 
 def call(kind: str, fields: dict[Any, Any], find_file: Callable[[str], str] = str,

@@ -17,6 +17,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from ..context import Context
 from ..errors import SpecError
+from ..geometric_constraints import GENERATORS
 from ..robot import ROBOTS
 from . import sandbox as sb
 from .bridge import Bridge, LuaLibrary, plugin_libraries
@@ -241,7 +242,7 @@ LIBRARY_GLOBALS = {
                   "distance_point_point", "distance_line_point", "distance_line_line", "camera_model",
                   "distance_segment_segment", "distance_segment_point", "trajectory_circular"),
     "geometric3": ("angle_line_line", "angle_line_plane", "distance_point_line", "distance_point_plane",
-                   "distance_line_plane", "distance_plane_plane"),
+                   "distance_line_plane", "distance_plane_plane", *GENERATORS),
     "robot_definitions": ("Robot_bimanual", "PR2_START"),
     "task_library": ("CollisionConstraint", "desired_joint_positions", "link_distance"),
     "estimcontext": ("Meas", "Estimator"),

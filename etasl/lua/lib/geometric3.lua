@@ -1,6 +1,7 @@
 -- require("geometric3"): lines and planes given by a point and a direction or normal vector
--- (etasl.geometric.geometric3). The CAD-style constraint generators of the original module are
--- refused by name: etasl does not provide them yet.
+-- (etasl.geometric.geometric3), and the original's CAD-style constraint generators
+-- (Coincident_*, Concentric, Perpendicular_*, Parallel_*, Tangent_*{ context = ctx, ... };
+-- etasl.geometric_constraints), which check their fields and add their Constraint rows.
 
 local B = ...
 require("context")
@@ -11,7 +12,7 @@ local names = {
     "distance_point_line", "distance_point_plane", "distance_line_line", "distance_line_plane",
     "distance_plane_plane",
 }
-local not_yet = {
+local generators = {
     "Coincident_point_point", "Coincident_point_line", "Coincident_line_point", "Coincident_point_plane",
     "Coincident_plane_point", "Coincident_line_line", "Coincident_line_plane", "Coincident_plane_plane",
     "Concentric", "Perpendicular_line_line", "Perpendicular_line_plane", "Perpendicular_plane_plane",
@@ -26,8 +27,9 @@ for _, name in ipairs(names) do
     module[name] = f
     _G[name] = f
 end
-for _, name in ipairs(not_yet) do
-    local f = B.unsupported(name)
+local table_call = B.table_call
+for _, name in ipairs(generators) do
+    local f = function(arg) table_call(name, arg) end -- returns nothing, as the original
     module[name] = f
     _G[name] = f
 end
