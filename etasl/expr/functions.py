@@ -353,7 +353,7 @@ def squared_norm(v: Any) -> Double:
     return _dispatch("squared_norm", {("Vector",): both, ("Quaternion",): both}, (v,))
 
 
-#: norm(Vector) is sqrt(x² + y² + z² + NORM_EPS²), as the original's: 1e-6 at the zero vector, with a
+#: norm(Vector) is sqrt(x² + y² + z² + NORM_EPS2), as the original's: 1e-6 at the zero vector, with a
 #: zero (finite) derivative there, so a constraint on a distance that starts at zero has finite rows.
 NORM_EPS2 = 1e-12
 

@@ -23,13 +23,11 @@ def prebuilt(*inputs: type[Expr]) -> Callable[[F], F]:
     tuple of them; it must add no auxiliary nodes of its own (those could not be traced)."""
 
     def decorate(fn: F) -> F:
-        traced: list[tuple[ca.Function, tuple[type[Expr], ...], bool]] = []
+        traced = functools.cache(lambda: _trace(fn, inputs))  # at the first use
 
         @functools.wraps(fn)
         def call(*operands: Expr) -> Any:
-            if not traced:
-                traced.append(_trace(fn, inputs))
-            function, outputs, single = traced[0]
+            function, outputs, single = traced()
             graphs = function.call([operand.sx for operand in operands])
             aux = merge_aux(*(operand.aux for operand in operands))
             results = tuple(cls(sx, aux=aux) for cls, sx in zip(outputs, graphs))
